@@ -1,0 +1,44 @@
+cmake_minimum_required(VERSION 3.18)
+project(gdpnet VERSION 0.1.0 LANGUAGES CXX)
+
+# Release by default: the speed targets assume optimised code.
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+set(CMAKE_CXX_STANDARD 17)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_POSITION_INDEPENDENT_CODE ON)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+
+option(GDPNET_NATIVE_ARCH "Optimise for this machine's CPU (-march=native); turn off for portable builds" ON)
+option(GDPNET_BUILD_TESTS "Build the GoogleTest suites" ON)
+option(GDPNET_BUILD_PYTHON "Build the pybind11 module gdpnet._native" ON)
+
+# The Python that scripts, tests and Blender use on Debian is /usr/bin/python3; a pyenv
+# python earlier on PATH has no NumPy, so prefer the system one unless told otherwise.
+if(NOT Python_EXECUTABLE AND EXISTS /usr/bin/python3)
+  set(Python_EXECUTABLE /usr/bin/python3 CACHE FILEPATH "Python used for the module and tests")
+endif()
+
+find_package(Eigen3 3.3 REQUIRED CONFIG)
+find_package(OpenMesh REQUIRED CONFIG)
+find_package(nlohmann_json 3 REQUIRED CONFIG)
+find_package(OpenMP REQUIRED)
+
+set(GDPNET_WARNINGS -Wall -Wextra -Wpedantic -Wno-unused-parameter)
+# GCC 12 reports false "may be used uninitialized" inside its own AVX-512 intrinsics
+# headers when Eigen is compiled with -march=native.
+if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
+  list(APPEND GDPNET_WARNINGS -Wno-maybe-uninitialized)
+endif()
+set(GDPNET_OPT_FLAGS "")
+if(GDPNET_NATIVE_ARCH)
+  list(APPEND GDPNET_OPT_FLAGS -march=native)
+endif()
+
+add_subdirectory(native)
+
+if(GDPNET_BUILD_TESTS)
+  enable_testing()
+  add_subdirectory(cpp_tests)
+endif()

@@ -1,0 +1,57 @@
+// Common types of the GDPnet core: errors, matrix aliases, callbacks.
+#pragma once
+
+#include <Eigen/Core>
+
+#include <cstdint>
+#include <functional>
+#include <stdexcept>
+#include <string>
+
+namespace gdpnet {
+
+/// Bad argument from the caller (wrong shape, out-of-range index, NaN input).
+/// Arrives in Python as ValueError.
+class InvalidArgument : public std::invalid_argument {
+ public:
+  using std::invalid_argument::invalid_argument;
+};
+
+/// A file (model, checkpoint) that cannot be read: missing, truncated, corrupted,
+/// lying about its sizes or made for another configuration. Arrives in Python as
+/// gdpnet.FormatError (a ValueError).
+class FormatError : public std::runtime_error {
+ public:
+  using std::runtime_error::runtime_error;
+};
+
+/// The caller's cancel callback asked to stop. Arrives in Python as gdpnet.Cancelled.
+class Cancelled : public std::runtime_error {
+ public:
+  using std::runtime_error::runtime_error;
+};
+
+/// Row-major dynamic matrix: every buffer of the core is row-major so that
+/// (B, T, C) activations and (F, N, 3) vertex arrays map onto it without copies.
+template <typename T>
+using MatR = Eigen::Matrix<T, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+template <typename T>
+using VecX = Eigen::Matrix<T, Eigen::Dynamic, 1>;
+template <typename T>
+using MapR = Eigen::Map<MatR<T>>;
+template <typename T>
+using CMapR = Eigen::Map<const MatR<T>>;
+template <typename T>
+using MapV = Eigen::Map<VecX<T>>;
+template <typename T>
+using CMapV = Eigen::Map<const VecX<T>>;
+
+/// Cancellation is injected: return true to stop. A null function never cancels.
+using CancelFn = std::function<bool()>;
+
+/// Throws InvalidArgument with `what` when `ok` is false.
+inline void require(bool ok, const std::string& what) {
+  if (!ok) throw InvalidArgument(what);
+}
+
+}  // namespace gdpnet

@@ -1,0 +1,67 @@
+// Typed configuration of the network and of training, with the paper's defaults.
+#pragma once
+
+#include <array>
+#include <cstdint>
+#include <string>
+
+namespace gdpnet {
+
+/// Geometry constraint L_c between the audio latent r and the geometry latent r_hat.
+enum class Constraint {
+  None,            ///< no geometry guidance (variants a, and d/e/f without it)
+  Huber,           ///< mean Huber(r - r_hat), xi = TrainConfig::huber_xi
+  HSIC,            ///< -HSIC(K_r, K_rhat), biased estimator, Gaussian kernels
+  NormalizedHSIC,  ///< 1 - HSIC(K1,K2) / sqrt(HSIC(K1,K1) HSIC(K2,K2))
+};
+
+const char* constraint_name(Constraint c);
+/// Parses "none", "huber", "hsic", "nhsic" (also "normalized_hsic"); throws InvalidArgument.
+Constraint parse_constraint(const std::string& s);
+
+/// Network architecture (SPEC section 2). Stored in every model file.
+struct ModelConfig {
+  int num_vertices = 5023;          ///< N; the output has 3N values per frame
+  int window = 16;                  ///< W, time steps per feature window (must be 16)
+  int feature_dim = 29;             ///< D, 29 for DeepSpeech logits
+  int num_identities = 8;           ///< S, one-hot size (training subjects)
+  std::array<int, 4> filters{32, 32, 64, 64};  ///< encoder conv filters
+  int latent = 64;                  ///< size of r (= size of the geometry latent r_hat)
+  int decoder_hidden = 128;         ///< first decoder FC
+  int num_coeffs = 50;              ///< second decoder FC = number of PCA basis columns
+  bool dense = true;                ///< dense connections in the encoder
+  bool attention = true;            ///< squeeze-excitation on the 50-vector
+  std::string feature_type = "deepspeech";  ///< feature type id (see features docs)
+  double fps = 60.0;                ///< frame rate of windows and of predicted frames
+
+  /// Hidden size of the attention bottleneck (C/2 in the paper).
+  int attention_hidden() const { return num_coeffs / 2; }
+  /// Channels entering the first conv: features plus the tiled one-hot.
+  int input_channels() const { return feature_dim + num_identities; }
+  /// Throws InvalidArgument naming the first inconsistent field.
+  void validate() const;
+};
+
+/// Training hyper-parameters (SPEC section 4).
+struct TrainConfig {
+  Constraint constraint = Constraint::HSIC;
+  float lambda1 = 0.1f;        ///< weight of L_c
+  float lambda2 = 10.0f;       ///< weight of the velocity loss
+  float huber_xi = 1.0f;
+  float learning_rate = 1e-4f;
+  float beta1 = 0.9f, beta2 = 0.999f, adam_eps = 1e-8f;
+  int pairs_per_batch = 64;    ///< a batch is this many (previous, current) frame pairs
+  int epochs = 50;
+  uint64_t seed = 0;           ///< weights init and per-epoch shuffling
+  int threads = 0;             ///< 0 = all cores; same seed and threads give identical weights
+  int progress_every = 10;     ///< steps between progress callbacks
+  std::string checkpoint_path;  ///< empty = no checkpoints; written atomically after each epoch
+  int checkpoint_every_steps = 0;  ///< >0: also checkpoint every this many steps
+  void validate() const;
+};
+
+/// The paper's ablation variants (Table 1): sets dense/attention/constraint.
+///   a: none (= VOCA)   b: HSIC   c: Huber   d: HSIC+dense   e: HSIC+attention   f: all (GDPnet)
+void apply_variant(char variant, ModelConfig& model, TrainConfig& train);
+
+}  // namespace gdpnet

@@ -1,0 +1,44 @@
+#include "gdpnet/layers/recon_loss.h"
+
+#include <vector>
+
+namespace gdpnet::layers {
+
+template <typename T>
+ReconLoss recon_loss_forward_backward(int pairs, int64_t m, int num_vertices, double w_pos,
+                                      double w_vel, T* e) {
+  const double n = double(num_vertices);
+  const T gp = T(2.0 * w_pos / (2.0 * pairs * n));  // d(w_pos L_r)/dE = gp * E
+  const T gv = T(2.0 * w_vel / (pairs * n));        // d(w_vel L_v)/dV = gv * V
+  // Partial sums per pair, added in a fixed order afterwards: the result does not
+  // depend on how OpenMP splits the pairs.
+  std::vector<double> pos(pairs), vel(pairs);
+#pragma omp parallel for schedule(static)
+  for (int p = 0; p < pairs; ++p) {
+    T* ep = e + int64_t(p) * m;            // previous frame (P, M)
+    T* ec = e + int64_t(pairs + p) * m;    // current frame
+    double sp = 0, sv = 0;
+    for (int64_t j = 0; j < m; ++j) {
+      const T a = ep[j], c = ec[j], v = c - a;
+      sp += double(a) * a + double(c) * c;
+      sv += double(v) * v;
+      ep[j] = gp * a - gv * v;
+      ec[j] = gp * c + gv * v;
+    }
+    pos[p] = sp;
+    vel[p] = sv;
+  }
+  ReconLoss out;
+  for (int p = 0; p < pairs; ++p) {
+    out.position += pos[p];
+    out.velocity += vel[p];
+  }
+  out.position /= 2.0 * pairs * n;
+  out.velocity /= pairs * n;
+  return out;
+}
+
+template ReconLoss recon_loss_forward_backward<float>(int, int64_t, int, double, double, float*);
+template ReconLoss recon_loss_forward_backward<double>(int, int64_t, int, double, double, double*);
+
+}  // namespace gdpnet::layers
