@@ -55,9 +55,9 @@ ParamLayout::ParamLayout(const ModelConfig& c) : info_(kCount), conv_in_(4), con
   set(kOutW, "dec.out.weight", {3 * int64_t(c.num_vertices), c.num_coeffs});
   set(kOutB, "dec.out.bias", {3 * int64_t(c.num_vertices)});
   int64_t off = 0;
-  for (auto& p : info_) {
+  for (auto& p : info_) {  // every tensor starts on a 64-byte boundary of an aligned buffer
     p.offset = off;
-    off += p.size;
+    off += (p.size + 15) / 16 * 16;
   }
   total_ = off;
 }

@@ -2,11 +2,13 @@
 #pragma once
 
 #include <Eigen/Core>
+#include <Eigen/StdVector>
 
 #include <cstdint>
 #include <functional>
 #include <stdexcept>
 #include <string>
+#include <vector>
 
 namespace gdpnet {
 
@@ -45,6 +47,13 @@ template <typename T>
 using MapV = Eigen::Map<VecX<T>>;
 template <typename T>
 using CMapV = Eigen::Map<const VecX<T>>;
+
+/// A vector whose data is aligned for the widest SIMD loads (64 bytes with AVX-512).
+/// Every buffer that reaches Eigen uses it: Eigen's vectorised reductions handle an
+/// unaligned head with scalar code, so the rounding of a sum would otherwise depend
+/// on where malloc put the buffer, and runs with the same seed could differ.
+template <typename T>
+using AVec = std::vector<T, Eigen::aligned_allocator<T>>;
 
 /// Cancellation is injected: return true to stop. A null function never cancels.
 using CancelFn = std::function<bool()>;

@@ -25,7 +25,7 @@ namespace gdpnet {
 struct ParamInfo {
   std::string name;            ///< tensor name in model files, e.g. "enc.conv0.weight"
   std::vector<int64_t> shape;  ///< e.g. {32, 3, 37}
-  int64_t offset = 0;          ///< first element in the flat buffer
+  int64_t offset = 0;          ///< first element in the flat buffer (a multiple of 16)
   int64_t size = 0;            ///< number of elements
 };
 
@@ -68,12 +68,12 @@ struct FeatureNorm {
 template <typename T>
 struct Activations {
   int batch = 0;
-  std::vector<T> x[5];    ///< x_0 (B,16,C0), x_{l+1} (B,T_l/2,F_l) after relu
-  std::vector<T> in[4];   ///< dense concatenations (B,T_l,Cin_l); unused without dense
-  std::vector<T> col[4];  ///< im2col buffers of each conv
-  std::vector<T> z, r, h1, h2, att_z, att_a, c;
+  AVec<T> x[5];    ///< x_0 (B,16,C0), x_{l+1} (B,T_l/2,F_l) after relu
+  AVec<T> in[4];   ///< dense concatenations (B,T_l,Cin_l); unused without dense
+  AVec<T> col[4];  ///< im2col buffers of each conv
+  AVec<T> z, r, h1, h2, att_z, att_a, c;
   // gradient scratch
-  std::vector<T> dx[5], din[4], dcol, dz, dr, dh1, dh2, dc, dscratch;
+  AVec<T> dx[5], din[4], dcol, dz, dr, dh1, dh2, dc, dscratch;
   void resize(const ModelConfig& cfg, const ParamLayout& layout, int batch);
 };
 

@@ -1,0 +1,159 @@
+// Training: loss reduction for every variant, determinism, resume, checkpoints, bad data.
+#include "gdpnet/trainer.h"
+
+#include "toy_data.h"
+
+#include <gtest/gtest.h>
+
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+
+using namespace gdpnet;
+using gdpnet::testing::make_toy_data;
+using gdpnet::testing::toy_config;
+
+namespace {
+std::string temp_path(const std::string& name) {
+  const auto dir = std::filesystem::temp_directory_path() / "gdpnet_trainer_tests";
+  std::filesystem::create_directories(dir);
+  return (dir / name).string();
+}
+
+TrainConfig quick_config(int epochs) {
+  TrainConfig tc;
+  tc.epochs = epochs;
+  tc.pairs_per_batch = 16;
+  tc.learning_rate = 2e-3f;
+  tc.seed = 7;
+  tc.threads = 2;
+  return tc;
+}
+}  // namespace
+
+class VariantTraining : public ::testing::TestWithParam<char> {};
+
+TEST_P(VariantTraining, CutsTheLossByALargeFactor) {
+  ModelConfig mc = toy_config();
+  TrainConfig tc = quick_config(25);
+  apply_variant(GetParam(), mc, tc);
+  const auto train = make_toy_data(mc, 8, 120, 1);
+  const auto val = make_toy_data(mc, 2, 120, 2);
+  Trainer t(mc, tc, {"alice", "bob"});
+  t.initialize(train.view());
+  const double before = t.evaluate(val.view()).val_loss;
+  ASSERT_TRUE(t.run(train.view()));
+  const double after = t.evaluate(val.view()).val_loss;
+  EXPECT_LT(after, before / 20) << "variant " << GetParam() << ": " << before << " -> " << after;
+  ASSERT_EQ(t.history().size(), 25u);
+  EXPECT_LT(t.history().back().loss, t.history().front().loss);
+}
+
+INSTANTIATE_TEST_SUITE_P(AllVariants, VariantTraining, ::testing::Values('a', 'b', 'c', 'd', 'e', 'f'));
+
+TEST(Trainer, SameSeedAndThreadsGiveIdenticalWeights) {
+  ModelConfig mc = toy_config();
+  TrainConfig tc = quick_config(2);
+  apply_variant('f', mc, tc);
+  const auto data = make_toy_data(mc, 4, 100, 3);
+  Trainer a(mc, tc, {"x", "y"}), b(mc, tc, {"x", "y"});
+  a.initialize(data.view());
+  b.initialize(data.view());
+  a.run(data.view());
+  b.run(data.view());
+  ASSERT_EQ(a.params().size(), b.params().size());
+  EXPECT_EQ(0, std::memcmp(a.params().data(), b.params().data(), a.params().size() * sizeof(float)));
+  TrainConfig other = tc;
+  other.seed = 8;
+  Trainer c(mc, other, {"x", "y"});
+  c.initialize(data.view());
+  c.run(data.view());
+  EXPECT_NE(0, std::memcmp(a.params().data(), c.params().data(), a.params().size() * sizeof(float)));
+}
+
+TEST(Trainer, ResumeEqualsUninterruptedRun) {
+  ModelConfig mc = toy_config();
+  TrainConfig tc = quick_config(3);
+  apply_variant('f', mc, tc);
+  const auto data = make_toy_data(mc, 4, 100, 4);
+  const auto val = make_toy_data(mc, 1, 100, 5);
+  Trainer full(mc, tc, {"x", "y"});
+  full.initialize(data.view());
+  ASSERT_TRUE(full.run(data.view(), nullptr));
+
+  const std::string ckpt = temp_path("resume.ckpt");
+  std::remove(ckpt.c_str());
+  TrainConfig tc2 = tc;
+  tc2.checkpoint_path = ckpt;
+  Trainer part(mc, tc2, {"x", "y"});
+  part.initialize(data.view());
+  int polls = 0;
+  // Cancel in the middle of the second epoch (25 steps per epoch).
+  const TrainData val_view = val.view();
+  const bool done = part.run(data.view(), &val_view, nullptr, [&] { return ++polls > 37; });
+  ASSERT_FALSE(done);
+  ASSERT_TRUE(std::filesystem::exists(ckpt));
+  auto resumed = Trainer::resume(ckpt);
+  EXPECT_EQ(resumed->epoch(), 1);
+  EXPECT_EQ(resumed->global_step(), 37);
+  ASSERT_TRUE(resumed->run(data.view(), &val_view));
+  ASSERT_EQ(resumed->params().size(), full.params().size());
+  EXPECT_EQ(0, std::memcmp(resumed->params().data(), full.params().data(),
+                           full.params().size() * sizeof(float)));
+  EXPECT_EQ(resumed->history().size(), 3u);
+}
+
+TEST(Trainer, CorruptCheckpointIsRefused) {
+  ModelConfig mc = toy_config();
+  TrainConfig tc = quick_config(1);
+  const auto data = make_toy_data(mc, 2, 60, 6);
+  Trainer t(mc, tc, {"x", "y"});
+  t.initialize(data.view());
+  const std::string path = temp_path("bad.ckpt");
+  t.save_checkpoint(path);
+  const auto size = std::filesystem::file_size(path);
+  std::filesystem::resize_file(path, size / 2);
+  EXPECT_THROW(Trainer::resume(path), FormatError);
+  EXPECT_THROW(Trainer::resume(temp_path("does_not_exist.ckpt")), FormatError);
+}
+
+TEST(Trainer, BadDataNamesTheProblem) {
+  ModelConfig mc = toy_config();
+  TrainConfig tc = quick_config(1);
+  auto data = make_toy_data(mc, 2, 50, 7);
+  Trainer t(mc, tc, {"x", "y"});
+  auto expect_msg = [&](const gdpnet::TrainData& d, const std::string& needle) {
+    try {
+      t.initialize(d);
+      ADD_FAILURE() << "no error, expected one mentioning '" << needle << "'";
+    } catch (const InvalidArgument& e) {
+      EXPECT_NE(std::string(e.what()).find(needle), std::string::npos) << e.what();
+    }
+  };
+  auto d = data;
+  d.vertices[size_t(3 * mc.num_vertices * 17 + 5)] = std::nanf("");
+  expect_msg(d.view(), "vertices of frame 17");
+  d = data;
+  d.identity[9] = 5;
+  expect_msg(d.view(), "identity of frame 9");
+  d = data;
+  d.template_index[4] = -1;
+  expect_msg(d.view(), "template_index of frame 4");
+  TrainData no_rhat = data.view();
+  no_rhat.rhat = nullptr;
+  expect_msg(no_rhat, "r_hat");
+}
+
+TEST(Trainer, PcaInitialisedOutputLayerIsOrthonormal) {
+  ModelConfig mc = toy_config();
+  TrainConfig tc = quick_config(1);
+  const auto data = make_toy_data(mc, 3, 80, 8);
+  Trainer t(mc, tc, {"x", "y"});
+  t.initialize(data.view());
+  const Model m = t.model();
+  const int64_t M = 3 * mc.num_vertices;
+  const CMapR<float> W(m.basis(), M, mc.num_coeffs);
+  const MatR<float> gram = W.transpose() * W;
+  EXPECT_LT((gram - MatR<float>::Identity(mc.num_coeffs, mc.num_coeffs)).cwiseAbs().maxCoeff(), 1e-4);
+  for (int64_t i = 0; i < M; ++i) EXPECT_EQ(m.bias()[i], 0.f);
+}

@@ -1,0 +1,267 @@
+#include "gdpnet/model.h"
+
+#include "gdpnet/safetensors.h"
+
+#include <nlohmann/json.hpp>
+#include <omp.h>
+
+#include <algorithm>
+#include <atomic>
+#include <cmath>
+#include <exception>
+#include <set>
+
+namespace gdpnet {
+
+using nlohmann::json;
+
+namespace {
+constexpr const char* kFormatName = "gdpnet-model";
+
+void check_norm(const FeatureNorm& n, int d, const std::string& what) {
+  if (int(n.mean.size()) != d || int(n.std.size()) != d)
+    throw InvalidArgument(what + ": feature normalisation has " + std::to_string(n.mean.size()) +
+                          " means and " + std::to_string(n.std.size()) + " stds, expected " +
+                          std::to_string(d) + " (feature_dim)");
+  for (int i = 0; i < d; ++i)
+    if (!std::isfinite(n.mean[size_t(i)]) || !(n.std[size_t(i)] > 0) || !std::isfinite(n.std[size_t(i)]))
+      throw InvalidArgument(what + ": feature normalisation entry " + std::to_string(i) +
+                            " is not finite or its std is not positive");
+}
+
+std::string shape_str(const std::vector<int64_t>& s) {
+  std::string out = "[";
+  for (size_t i = 0; i < s.size(); ++i) out += (i ? ", " : "") + std::to_string(s[i]);
+  return out + "]";
+}
+}  // namespace
+
+Model::Model(ModelConfig config, std::vector<std::string> names, FeatureNorm norm,
+             std::vector<float> params, std::map<std::string, std::string> extra)
+    : net_(config), names_(std::move(names)), norm_(std::move(norm)), params_(params.begin(), params.end()),
+      extra_(std::move(extra)) {
+  const ModelConfig& c = net_.config();
+  require(int64_t(params_.size()) == net_.layout().total(),
+          "model: " + std::to_string(params_.size()) + " parameters given, the config needs " +
+              std::to_string(net_.layout().total()));
+  require(int(names_.size()) == c.num_identities,
+          "model: " + std::to_string(names_.size()) + " identity names for " +
+              std::to_string(c.num_identities) + " identities");
+  std::set<std::string> unique(names_.begin(), names_.end());
+  require(unique.size() == names_.size(), "model: identity names must be unique");
+  for (const auto& n : names_) require(!n.empty(), "model: an identity name is empty");
+  check_norm(norm_, c.feature_dim, "model");
+}
+
+const float* Model::basis() const { return params_.data() + layout()[ParamLayout::kOutW].offset; }
+const float* Model::bias() const { return params_.data() + layout()[ParamLayout::kOutB].offset; }
+
+std::vector<float> Model::style_from_index(int index) const {
+  const int s = config().num_identities;
+  require(index >= 0 && index < s, "style index " + std::to_string(index) +
+                                       " is out of range: the model has " + std::to_string(s) +
+                                       " identities (0.." + std::to_string(s - 1) + ")");
+  std::vector<float> w(size_t(s), 0.f);
+  w[size_t(index)] = 1.f;
+  return w;
+}
+
+std::vector<float> Model::style_from_name(const std::string& name) const {
+  for (size_t i = 0; i < names_.size(); ++i)
+    if (names_[i] == name) return style_from_index(int(i));
+  std::string all;
+  for (const auto& n : names_) all += (all.empty() ? "" : ", ") + n;
+  throw InvalidArgument("unknown style '" + name + "'; the model's identities are: " + all);
+}
+
+std::vector<float> Model::normalize_style(const std::vector<float>& w) const {
+  const int s = config().num_identities;
+  require(int(w.size()) == s, "style has " + std::to_string(w.size()) +
+                                  " weights, the model has " + std::to_string(s) + " identities");
+  double sum = 0;
+  for (size_t i = 0; i < w.size(); ++i) {
+    require(std::isfinite(w[i]) && w[i] >= 0,
+            "style weight " + std::to_string(i) + " must be finite and non-negative");
+    sum += w[i];
+  }
+  require(sum > 0, "style weights sum to zero: give at least one positive weight");
+  std::vector<float> out(w.size());
+  for (size_t i = 0; i < w.size(); ++i) out[i] = float(w[i] / sum);
+  return out;
+}
+
+template <typename Sink>
+void Model::run_chunks(int64_t frames, const float* features, const float* style,
+                       const PredictOptions& opt, Sink&& sink) const {
+  const ModelConfig& c = config();
+  require(frames >= 0, "frame count must be >= 0");
+  require(opt.chunk_frames >= 1, "chunk_frames must be >= 1");
+  if (frames == 0) return;
+  const std::vector<float> st = normalize_style(std::vector<float>(style, style + c.num_identities));
+  const int64_t per_frame = int64_t(c.window) * c.feature_dim;
+  for (int64_t i = 0; i < frames * per_frame; ++i)
+    if (!std::isfinite(features[i]))
+      throw InvalidArgument("features contain a non-finite value (NaN or Inf) at frame " +
+                            std::to_string(i / per_frame));
+  const int threads = std::max(1, opt.threads > 0 ? opt.threads : omp_get_max_threads());
+  const int64_t chunk =
+      std::clamp<int64_t>((frames + threads - 1) / threads, 1, opt.chunk_frames);
+  const int64_t nchunks = (frames + chunk - 1) / chunk;
+  std::atomic<int64_t> done{0};
+  std::atomic<bool> stop{false};
+  std::exception_ptr error;
+#pragma omp parallel num_threads(threads)
+  {
+    Activations<float> act;
+    act.resize(c, layout(), int(chunk));
+    AVec<float> style_rows(size_t(chunk) * c.num_identities);
+    for (int64_t r = 0; r < chunk; ++r)
+      std::copy(st.begin(), st.end(), style_rows.begin() + r * c.num_identities);
+#pragma omp for schedule(dynamic, 1)
+    for (int64_t ci = 0; ci < nchunks; ++ci) {
+      if (stop.load()) continue;
+      const int64_t begin = ci * chunk, n = std::min(chunk, frames - begin);
+      net_.forward_coeffs(params_.data(), norm_, int(n), features + begin * per_frame,
+                          style_rows.data(), act);
+      sink(begin, n, act.c.data());
+      done += n;
+      if (omp_get_thread_num() == 0 && (opt.progress || opt.cancel)) {
+        try {  // callbacks run on the calling thread only
+          if (opt.progress) opt.progress(done.load(), frames);
+          if (opt.cancel && opt.cancel()) stop = true;
+        } catch (...) {
+          error = std::current_exception();
+          stop = true;
+        }
+      }
+    }
+  }
+  if (error) std::rethrow_exception(error);
+  if (stop) throw Cancelled("prediction cancelled");
+  if (opt.progress) opt.progress(frames, frames);
+}
+
+void Model::predict_coefficients(int64_t frames, const float* features, const float* style,
+                                 float* coeffs, const PredictOptions& opt) const {
+  const int k = config().num_coeffs;
+  run_chunks(frames, features, style, opt, [&](int64_t begin, int64_t n, const float* c) {
+    std::copy(c, c + n * k, coeffs + begin * k);
+  });
+}
+
+void Model::predict_vertices(int64_t frames, const float* features, const float* style,
+                             const float* tmpl, float* vertices, const PredictOptions& opt) const {
+  const int k = config().num_coeffs;
+  const int64_t m = 3 * int64_t(config().num_vertices);
+  for (int64_t i = 0; i < m; ++i)
+    require(std::isfinite(tmpl[i]), "template vertex " + std::to_string(i / 3) +
+                                        " has a non-finite coordinate");
+  VecX<float> offset = CMapV<float>(tmpl, m) + CMapV<float>(bias(), m);  // template + bias
+  CMapR<float> W(basis(), m, k);
+  run_chunks(frames, features, style, opt, [&](int64_t begin, int64_t n, const float* c) {
+    MapR<float> Y(vertices + begin * m, n, m);  // (n, 3N)
+    Y.rowwise() = offset.transpose();
+    Y.noalias() += CMapR<float>(c, n, k) * W.transpose();
+  });
+}
+
+void Model::save(const std::string& path) const {
+  st::File f;
+  f.metadata["format"] = kFormatName;
+  f.metadata["format_version"] = std::to_string(kModelFormatVersion);
+  f.metadata["config"] = model_config_to_json(config());
+  f.metadata["identities"] = json(names_).dump();
+  f.metadata["feature_type"] = config().feature_type;
+  f.metadata["fps"] = json(config().fps).dump();
+  for (const auto& [k, v] : extra_) f.metadata["extra." + k] = v;
+  for (int i : layout().present()) {
+    const ParamInfo& p = layout()[i];
+    st::Tensor t;
+    t.shape = p.shape;
+    t.data.assign(params_.begin() + p.offset, params_.begin() + p.offset + p.size);
+    f.tensors[p.name] = std::move(t);
+  }
+  const int64_t d = config().feature_dim;
+  f.tensors["norm.mean"] = st::Tensor{{d}, norm_.mean};
+  f.tensors["norm.std"] = st::Tensor{{d}, norm_.std};
+  st::write_file(path, f);
+}
+
+Model Model::load(const std::string& path) {
+  st::File f = st::read_file(path);
+  const std::string what = path;
+  auto meta = [&](const char* key) -> const std::string& {
+    auto it = f.metadata.find(key);
+    if (it == f.metadata.end())
+      throw FormatError(what + ": not a GDPnet model (metadata '" + key + "' is missing)");
+    return it->second;
+  };
+  if (meta("format") != kFormatName)
+    throw FormatError(what + ": not a GDPnet model (format is '" + meta("format") + "', expected '" +
+                      kFormatName + "')");
+  const std::string& ver = meta("format_version");
+  int version = 0;
+  try {
+    size_t used = 0;
+    version = std::stoi(ver, &used);
+    if (used != ver.size()) version = 0;
+  } catch (...) {
+    version = 0;
+  }
+  if (version < 1) throw FormatError(what + ": format_version '" + ver + "' is not a positive integer");
+  if (version > kModelFormatVersion)
+    throw FormatError(what + ": format_version " + ver + " is newer than this gdpnet supports (" +
+                      std::to_string(kModelFormatVersion) + "); update gdpnet");
+  const ModelConfig cfg = model_config_from_json(meta("config"), what + ": metadata 'config'");
+  if (meta("feature_type") != cfg.feature_type)
+    throw FormatError(what + ": metadata feature_type '" + meta("feature_type") +
+                      "' disagrees with the config's '" + cfg.feature_type + "'");
+  std::vector<std::string> names;
+  try {
+    const json j = json::parse(meta("identities"));
+    if (!j.is_array()) throw FormatError("");
+    for (const auto& v : j) {
+      if (!v.is_string()) throw FormatError("");
+      names.push_back(v.get<std::string>());
+    }
+  } catch (const std::exception&) {
+    throw FormatError(what + ": metadata 'identities' must be a JSON array of strings");
+  }
+  if (int(names.size()) != cfg.num_identities)
+    throw FormatError(what + ": " + std::to_string(names.size()) + " identity names but the config has " +
+                      std::to_string(cfg.num_identities) + " identities");
+  const ParamLayout layout(cfg);
+  std::vector<float> params(size_t(layout.total()));
+  std::set<std::string> expected{"norm.mean", "norm.std"};
+  for (int i : layout.present()) {
+    const ParamInfo& p = layout[i];
+    expected.insert(p.name);
+    auto it = f.tensors.find(p.name);
+    if (it == f.tensors.end()) throw FormatError(what + ": tensor '" + p.name + "' is missing");
+    if (it->second.shape != p.shape)
+      throw FormatError(what + ": tensor '" + p.name + "' has shape " + shape_str(it->second.shape) +
+                        ", the config needs " + shape_str(p.shape));
+    std::copy(it->second.data.begin(), it->second.data.end(), params.begin() + p.offset);
+  }
+  for (const auto& [name, t] : f.tensors)
+    if (!expected.count(name)) throw FormatError(what + ": unexpected tensor '" + name + "'");
+  FeatureNorm norm;
+  for (const char* key : {"norm.mean", "norm.std"}) {
+    auto it = f.tensors.find(key);
+    if (it == f.tensors.end()) throw FormatError(what + ": tensor '" + key + "' is missing");
+    if (it->second.shape != std::vector<int64_t>{cfg.feature_dim})
+      throw FormatError(what + ": tensor '" + key + "' has shape " + shape_str(it->second.shape) +
+                        ", expected [" + std::to_string(cfg.feature_dim) + "]");
+    (std::string(key) == "norm.mean" ? norm.mean : norm.std) = it->second.data;
+  }
+  std::map<std::string, std::string> extra;
+  for (const auto& [k, v] : f.metadata)
+    if (k.rfind("extra.", 0) == 0) extra[k.substr(6)] = v;
+  try {
+    return Model(cfg, std::move(names), std::move(norm), std::move(params), std::move(extra));
+  } catch (const InvalidArgument& e) {
+    throw FormatError(what + ": " + e.what());
+  }
+}
+
+}  // namespace gdpnet

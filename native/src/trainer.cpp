@@ -1,0 +1,500 @@
+#include "gdpnet/trainer.h"
+
+#include "gdpnet/layers/recon_loss.h"
+#include "gdpnet/safetensors.h"
+
+#include <nlohmann/json.hpp>
+#include <omp.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstring>
+#include <random>
+
+namespace gdpnet {
+
+using nlohmann::json;
+
+namespace {
+constexpr const char* kCheckpointFormat = "gdpnet-checkpoint";
+constexpr int kCheckpointVersion = 1;
+
+/// Sets the calling thread's OpenMP team size for the scope (0 keeps it) and restores it.
+class ThreadScope {
+ public:
+  explicit ThreadScope(int n) : prev_(omp_get_max_threads()) {
+    if (n > 0) omp_set_num_threads(n);
+  }
+  ~ThreadScope() { omp_set_num_threads(prev_); }
+
+ private:
+  int prev_;
+};
+
+double now_seconds() {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
+}
+
+uint64_t splitmix64(uint64_t x) {
+  x += 0x9E3779B97F4A7C15ull;
+  x = (x ^ (x >> 30)) * 0xBF58476D1CE4E5B9ull;
+  x = (x ^ (x >> 27)) * 0x94D049BB133111EBull;
+  return x ^ (x >> 31);
+}
+
+/// First index in [0, n) for which bad(i) holds, or -1; parallel, deterministic.
+template <typename F>
+int64_t first_bad(int64_t n, F bad) {
+  int64_t first = n;
+#pragma omp parallel for reduction(min : first) schedule(static)
+  for (int64_t i = 0; i < n; ++i)
+    if (bad(i) && i < first) first = i;
+  return first == n ? -1 : first;
+}
+
+json stats_to_json(const EpochStats& s) {
+  return json{{"epoch", s.epoch}, {"loss", s.loss}, {"position", s.position},
+              {"velocity", s.velocity}, {"constraint", s.constraint}, {"val_loss", s.val_loss},
+              {"val_position", s.val_position}, {"val_velocity", s.val_velocity},
+              {"seconds", s.seconds}};
+}
+
+EpochStats stats_from_json(const json& j) {
+  EpochStats s;
+  s.epoch = j.at("epoch").get<int>();
+  s.loss = j.at("loss").get<double>();
+  s.position = j.at("position").get<double>();
+  s.velocity = j.at("velocity").get<double>();
+  s.constraint = j.at("constraint").get<double>();
+  s.val_loss = j.at("val_loss").get<double>();
+  s.val_position = j.at("val_position").get<double>();
+  s.val_velocity = j.at("val_velocity").get<double>();
+  s.seconds = j.at("seconds").get<double>();
+  return s;
+}
+}  // namespace
+
+struct Trainer::Scratch {
+  AVec<float> features, style, residual, rhat;
+  Activations<float> act;
+};
+
+Trainer::Trainer(ModelConfig model, TrainConfig train, std::vector<std::string> names)
+    : net_(model), tc_(std::move(train)), names_(std::move(names)), scratch_(new Scratch) {
+  tc_.validate();
+  require(int(names_.size()) == model.num_identities,
+          "trainer: " + std::to_string(names_.size()) + " identity names for " +
+              std::to_string(model.num_identities) + " identities");
+  const size_t n = size_t(net_.layout().total());
+  params_.assign(n, 0.f);
+  grads_.assign(n, 0.f);
+  adam_m_.assign(n, 0.f);
+  adam_v_.assign(n, 0.f);
+}
+
+Trainer::~Trainer() = default;
+
+int64_t Trainer::steps_per_epoch(int64_t frames) const {
+  return std::max<int64_t>(1, frames / tc_.pairs_per_batch);
+}
+
+std::vector<int64_t> Trainer::epoch_order(int epoch, int64_t frames) const {
+  std::vector<int64_t> order(static_cast<size_t>(frames));
+  for (int64_t i = 0; i < frames; ++i) order[size_t(i)] = i;
+  std::mt19937_64 rng(splitmix64(tc_.seed ^ splitmix64(uint64_t(epoch) + 1)));
+  for (int64_t i = frames - 1; i > 0; --i) {  // Fisher-Yates with the engine's raw output
+    const int64_t j = int64_t(rng() % uint64_t(i + 1));
+    std::swap(order[size_t(i)], order[size_t(j)]);
+  }
+  return order;
+}
+
+void Trainer::validate_data(const TrainData& d, const char* what, bool need_rhat) const {
+  const ModelConfig& c = net_.config();
+  const std::string w = what;
+  require(d.frames >= 1, w + ": no frames");
+  require(d.features && d.vertices && d.templates && d.template_index && d.identity,
+          w + ": features, vertices, templates, template_index and identity are required");
+  require(d.num_templates >= 1, w + ": no templates");
+  require(!need_rhat || d.rhat, w + ": the " + std::string(constraint_name(tc_.constraint)) +
+                                    " constraint needs r_hat (F, " + std::to_string(c.latent) +
+                                    ") for every frame");
+  const int64_t bad_t = first_bad(d.frames, [&](int64_t i) {
+    return d.template_index[i] < 0 || d.template_index[i] >= d.num_templates;
+  });
+  require(bad_t < 0, w + ": template_index of frame " + std::to_string(bad_t) + " is " +
+                         (bad_t >= 0 ? std::to_string(d.template_index[bad_t]) : "") +
+                         ", expected 0.." + std::to_string(d.num_templates - 1));
+  const int64_t bad_i = first_bad(d.frames, [&](int64_t i) {
+    return d.identity[i] < 0 || d.identity[i] >= c.num_identities;
+  });
+  require(bad_i < 0, w + ": identity of frame " + std::to_string(bad_i) + " is " +
+                         (bad_i >= 0 ? std::to_string(d.identity[bad_i]) : "") + ", expected 0.." +
+                         std::to_string(c.num_identities - 1));
+  const int64_t fw = int64_t(c.window) * c.feature_dim, m = 3 * int64_t(c.num_vertices);
+  auto finite_row = [](const float* p, int64_t n) {
+    for (int64_t j = 0; j < n; ++j)
+      if (!std::isfinite(p[j])) return false;
+    return true;
+  };
+  int64_t bad = first_bad(d.frames, [&](int64_t i) { return !finite_row(d.features + i * fw, fw); });
+  require(bad < 0, w + ": features of frame " + std::to_string(bad) + " contain NaN or Inf");
+  bad = first_bad(d.frames, [&](int64_t i) { return !finite_row(d.vertices + i * m, m); });
+  require(bad < 0, w + ": vertices of frame " + std::to_string(bad) + " contain NaN or Inf");
+  bad = first_bad(d.num_templates, [&](int64_t i) { return !finite_row(d.templates + i * m, m); });
+  require(bad < 0, w + ": template " + std::to_string(bad) + " contains NaN or Inf");
+  if (need_rhat) {
+    bad = first_bad(d.frames, [&](int64_t i) { return !finite_row(d.rhat + i * c.latent, c.latent); });
+    require(bad < 0, w + ": r_hat of frame " + std::to_string(bad) + " contains NaN or Inf");
+  }
+}
+
+void Trainer::initialize(const TrainData& train, const PcaConfig& pca_cfg, const CancelFn& cancel) {
+  const ModelConfig& c = net_.config();
+  validate_data(train, "training data", tc_.constraint != Constraint::None);
+  ThreadScope threads(tc_.threads);
+  // Feature statistics over the centre row of every window (each audio frame once).
+  const int D = c.feature_dim, center = c.window / 2;
+  std::vector<double> sum(size_t(D), 0.0), sq(size_t(D), 0.0);
+  for (int64_t f = 0; f < train.frames; ++f) {
+    const float* row = train.features + (f * c.window + center) * D;
+    for (int d = 0; d < D; ++d) {
+      sum[size_t(d)] += row[d];
+      sq[size_t(d)] += double(row[d]) * row[d];
+    }
+  }
+  norm_.mean.assign(size_t(D), 0.f);
+  norm_.std.assign(size_t(D), 1.f);
+  for (int d = 0; d < D; ++d) {
+    const double mu = sum[size_t(d)] / double(train.frames);
+    const double var = std::max(0.0, sq[size_t(d)] / double(train.frames) - mu * mu);
+    norm_.mean[size_t(d)] = float(mu);
+    norm_.std[size_t(d)] = var > 1e-12 ? float(std::sqrt(var)) : 1.f;  // constant feature: keep scale
+  }
+  net_.init_params(tc_.seed, params_.data());
+  // Output layer: first K principal components of the displacements y - template.
+  const int64_t m = 3 * int64_t(c.num_vertices);
+  const RowSource rows = [&](int64_t begin, int64_t n, float* out) {
+#pragma omp parallel for schedule(static)
+    for (int64_t r = 0; r < n; ++r) {
+      const int64_t f = begin + r;
+      const float* y = train.vertices + f * m;
+      const float* p = train.templates + int64_t(train.template_index[f]) * m;
+      float* o = out + r * m;
+      for (int64_t j = 0; j < m; ++j) o[j] = y[j] - p[j];
+    }
+  };
+  PcaConfig pc = pca_cfg;
+  pc.components = c.num_coeffs;
+  pc.seed = tc_.seed;
+  if (pc.threads == 0) pc.threads = tc_.threads;
+  const PcaResult pca = pca_top_components(train.frames, m, rows, pc, cancel);
+  float* w = params_.data() + net_.layout()[ParamLayout::kOutW].offset;  // (3N, K)
+  for (int64_t i = 0; i < m; ++i)
+    for (int k = 0; k < c.num_coeffs; ++k) w[i * c.num_coeffs + k] = pca.components(k, i);
+  std::fill(adam_m_.begin(), adam_m_.end(), 0.f);
+  std::fill(adam_v_.begin(), adam_v_.end(), 0.f);
+  epoch_ = 0;
+  step_in_epoch_ = global_step_ = 0;
+  std::fill(std::begin(sums_), std::end(sums_), 0.0);
+  epoch_seconds_ = 0;
+  history_.clear();
+  initialized_ = true;
+}
+
+void Trainer::adam_update() {
+  const int64_t n = int64_t(params_.size());
+  const double t = double(global_step_);
+  const float b1 = tc_.beta1, b2 = tc_.beta2, eps = tc_.adam_eps;
+  const float c1 = float(1.0 / (1.0 - std::pow(double(b1), t)));
+  const float c2 = float(1.0 / (1.0 - std::pow(double(b2), t)));
+  const float lr = tc_.learning_rate;
+  float *p = params_.data(), *g = grads_.data(), *mm = adam_m_.data(), *vv = adam_v_.data();
+#pragma omp parallel for schedule(static)
+  for (int64_t i = 0; i < n; ++i) {
+    mm[i] = b1 * mm[i] + (1.f - b1) * g[i];
+    vv[i] = b2 * vv[i] + (1.f - b2) * g[i] * g[i];
+    p[i] -= lr * (mm[i] * c1) / (std::sqrt(vv[i] * c2) + eps);
+  }
+}
+
+LossTerms Trainer::step(const TrainData& d, const int64_t* current, int P) {
+  require(initialized_, "trainer: call initialize() (or resume) before training");
+  const ModelConfig& c = net_.config();
+  const int B = 2 * P, W = c.window, D = c.feature_dim, S = c.num_identities, L = c.latent;
+  const int64_t m = 3 * int64_t(c.num_vertices), fw = int64_t(W) * D;
+  Scratch& s = *scratch_;
+  s.features.resize(size_t(B) * fw);
+  s.style.assign(size_t(B) * S, 0.f);
+  s.residual.resize(size_t(B) * m);
+  const bool need_rhat = tc_.constraint != Constraint::None;
+  if (need_rhat) s.rhat.resize(size_t(B) * L);
+  std::vector<int64_t> frame(static_cast<size_t>(B));
+  for (int p = 0; p < P; ++p) {
+    const int64_t cur = current[p];
+    require(cur >= 0 && cur < d.frames, "trainer: frame index out of range");
+    const bool start = cur == 0 || (d.sequence_start && d.sequence_start[cur]);
+    frame[size_t(p)] = start ? cur : cur - 1;  // a sequence's first frame pairs with itself
+    frame[size_t(P + p)] = cur;
+  }
+#pragma omp parallel for schedule(static)
+  for (int r = 0; r < B; ++r) {
+    const int64_t f = frame[size_t(r)];
+    std::memcpy(s.features.data() + r * fw, d.features + f * fw, sizeof(float) * size_t(fw));
+    s.style[size_t(r) * S + size_t(d.identity[f])] = 1.f;
+    const float* y = d.vertices + f * m;
+    const float* tp = d.templates + int64_t(d.template_index[f]) * m;
+    float* o = s.residual.data() + r * m;
+    for (int64_t j = 0; j < m; ++j) o[j] = tp[j] - y[j];
+    if (need_rhat) std::memcpy(s.rhat.data() + size_t(r) * L, d.rhat + f * L, sizeof(float) * L);
+  }
+  Batch<float> batch;
+  batch.pairs = P;
+  batch.features = s.features.data();
+  batch.style = s.style.data();
+  batch.residual = s.residual.data();
+  batch.rhat = need_rhat ? s.rhat.data() : nullptr;
+  LossOptions opt;
+  opt.constraint = tc_.constraint;
+  opt.lambda1 = tc_.lambda1;
+  opt.lambda2 = tc_.lambda2;
+  opt.huber_xi = tc_.huber_xi;
+  std::fill(grads_.begin(), grads_.end(), 0.f);
+  const LossTerms terms = net_.loss_and_grad(params_.data(), norm_, batch, opt, s.act, grads_.data());
+  if (!std::isfinite(terms.total))
+    throw std::runtime_error("training diverged: the loss became " + std::to_string(terms.total) +
+                             " at step " + std::to_string(global_step_));
+  ++global_step_;
+  adam_update();
+  return terms;
+}
+
+EpochStats Trainer::evaluate(const TrainData& d) const {
+  require(initialized_, "trainer: not initialised");
+  validate_data(d, "validation data", false);
+  const ModelConfig& c = net_.config();
+  const int W = c.window, D = c.feature_dim, S = c.num_identities;
+  const int64_t m = 3 * int64_t(c.num_vertices), fw = int64_t(W) * D;
+  const int P = tc_.pairs_per_batch;
+  ThreadScope threads(tc_.threads);
+  Activations<float> act;
+  AVec<float> feat(size_t(2 * P) * fw), style(size_t(2 * P) * S), res(size_t(2 * P) * m);
+  double pos = 0, vel = 0;
+  for (int64_t begin = 0; begin < d.frames; begin += P) {
+    const int p = int(std::min<int64_t>(P, d.frames - begin)), B = 2 * p;
+    std::fill(style.begin(), style.end(), 0.f);
+    for (int r = 0; r < B; ++r) {
+      const int64_t cur = begin + (r < p ? r : r - p);
+      const bool start = cur == 0 || (d.sequence_start && d.sequence_start[cur]);
+      const int64_t f = r < p && !start ? cur - 1 : cur;
+      std::memcpy(feat.data() + r * fw, d.features + f * fw, sizeof(float) * size_t(fw));
+      style[size_t(r) * S + size_t(d.identity[f])] = 1.f;
+      const float* y = d.vertices + f * m;
+      const float* tp = d.templates + int64_t(d.template_index[f]) * m;
+      for (int64_t j = 0; j < m; ++j) res[size_t(r * m + j)] = tp[j] - y[j];
+    }
+    act.resize(c, net_.layout(), B);
+    net_.forward_coeffs(params_.data(), norm_, B, feat.data(), style.data(), act);
+    MapR<float> E(res.data(), B, m);
+    E.rowwise() += CMapV<float>(params_.data() + net_.layout()[ParamLayout::kOutB].offset, m).transpose();
+    E.noalias() += CMapR<float>(act.c.data(), B, c.num_coeffs) *
+                   CMapR<float>(params_.data() + net_.layout()[ParamLayout::kOutW].offset, m,
+                                c.num_coeffs).transpose();
+    const layers::ReconLoss rl =
+        layers::recon_loss_forward_backward(p, m, c.num_vertices, 1.0, 1.0, res.data());
+    pos += rl.position * p;
+    vel += rl.velocity * p;
+  }
+  EpochStats s;
+  s.val_position = pos / double(d.frames);
+  s.val_velocity = vel / double(d.frames);
+  s.val_loss = s.val_position + tc_.lambda2 * s.val_velocity;
+  return s;
+}
+
+bool Trainer::run(const TrainData& train, const TrainData* val, const TrainProgressFn& progress,
+                  const CancelFn& cancel) {
+  require(initialized_, "trainer: call initialize() (or resume) before run()");
+  validate_data(train, "training data", tc_.constraint != Constraint::None);
+  if (val) validate_data(*val, "validation data", false);
+  ThreadScope threads(tc_.threads);
+  const double t0 = now_seconds();
+  const int64_t spe = steps_per_epoch(train.frames);
+  const int P = int(std::min<int64_t>(tc_.pairs_per_batch, train.frames));
+  auto report = [&](bool epoch_end, double val_loss) {
+    if (!progress) return;
+    TrainProgress pr;
+    pr.epoch = epoch_;
+    pr.epochs = tc_.epochs;
+    pr.step = step_in_epoch_;
+    pr.steps_per_epoch = spe;
+    pr.global_step = global_step_;
+    const double n = double(std::max<int64_t>(1, step_in_epoch_));
+    pr.loss = sums_[0] / n;
+    pr.position = sums_[1] / n;
+    pr.velocity = sums_[2] / n;
+    pr.constraint = sums_[3] / n;
+    pr.val_loss = val_loss;
+    pr.epoch_end = epoch_end;
+    pr.seconds = now_seconds() - t0;
+    progress(pr);
+  };
+  while (epoch_ < tc_.epochs) {
+    const std::vector<int64_t> order = epoch_order(epoch_, train.frames);
+    double te = now_seconds();
+    while (step_in_epoch_ < spe) {
+      if (cancel && cancel()) {
+        epoch_seconds_ += now_seconds() - te;
+        if (!tc_.checkpoint_path.empty()) save_checkpoint(tc_.checkpoint_path);
+        return false;
+      }
+      const int64_t first = (step_in_epoch_ * P) % train.frames;
+      std::vector<int64_t> cur(static_cast<size_t>(P));
+      for (int p = 0; p < P; ++p) cur[size_t(p)] = order[size_t((first + p) % train.frames)];
+      const LossTerms t = step(train, cur.data(), P);
+      sums_[0] += t.total;
+      sums_[1] += t.position;
+      sums_[2] += t.velocity;
+      sums_[3] += t.constraint;
+      ++step_in_epoch_;
+      if (step_in_epoch_ % tc_.progress_every == 0 && step_in_epoch_ < spe) report(false, -1);
+      if (tc_.checkpoint_every_steps > 0 && global_step_ % tc_.checkpoint_every_steps == 0 &&
+          !tc_.checkpoint_path.empty()) {
+        epoch_seconds_ += now_seconds() - te;
+        te = now_seconds();
+        save_checkpoint(tc_.checkpoint_path);
+      }
+    }
+    EpochStats s;
+    s.epoch = epoch_;
+    s.loss = sums_[0] / double(spe);
+    s.position = sums_[1] / double(spe);
+    s.velocity = sums_[2] / double(spe);
+    s.constraint = sums_[3] / double(spe);
+    if (val) {
+      const EpochStats v = evaluate(*val);
+      s.val_loss = v.val_loss;
+      s.val_position = v.val_position;
+      s.val_velocity = v.val_velocity;
+    }
+    s.seconds = epoch_seconds_ + (now_seconds() - te);
+    history_.push_back(s);
+    report(true, s.val_loss);
+    ++epoch_;
+    step_in_epoch_ = 0;
+    std::fill(std::begin(sums_), std::end(sums_), 0.0);
+    epoch_seconds_ = 0;
+    if (!tc_.checkpoint_path.empty()) save_checkpoint(tc_.checkpoint_path);
+  }
+  return true;
+}
+
+Model Trainer::model() const {
+  require(initialized_, "trainer: not initialised");
+  json summary{{"constraint", constraint_name(tc_.constraint)}, {"epochs", epoch_},
+               {"global_step", global_step_}, {"seed", tc_.seed}};
+  if (!history_.empty()) summary["last_epoch"] = stats_to_json(history_.back());
+  return Model(net_.config(), names_, norm_, std::vector<float>(params_.begin(), params_.end()),
+               {{"training", summary.dump()}});
+}
+
+void Trainer::save_checkpoint(const std::string& path) const {
+  require(initialized_, "trainer: not initialised");
+  st::File f;
+  f.metadata["format"] = kCheckpointFormat;
+  f.metadata["format_version"] = std::to_string(kCheckpointVersion);
+  f.metadata["config"] = model_config_to_json(net_.config());
+  f.metadata["train_config"] = train_config_to_json(tc_);
+  f.metadata["identities"] = json(names_).dump();
+  json hist = json::array();
+  for (const auto& h : history_) hist.push_back(stats_to_json(h));
+  f.metadata["state"] = json{{"epoch", epoch_}, {"step_in_epoch", step_in_epoch_},
+                             {"global_step", global_step_},
+                             {"sums", {sums_[0], sums_[1], sums_[2], sums_[3]}},
+                             {"epoch_seconds", epoch_seconds_}, {"history", hist}}
+                            .dump();
+  for (int i : net_.layout().present()) {
+    const ParamInfo& p = net_.layout()[i];
+    for (const auto& [prefix, buf] : {std::pair<const char*, const AVec<float>*>{"param.", &params_},
+                                      {"adam_m.", &adam_m_}, {"adam_v.", &adam_v_}}) {
+      st::Tensor t;
+      t.shape = p.shape;
+      t.data.assign(buf->begin() + p.offset, buf->begin() + p.offset + p.size);
+      f.tensors[std::string(prefix) + p.name] = std::move(t);
+    }
+  }
+  const int64_t d = net_.config().feature_dim;
+  f.tensors["norm.mean"] = st::Tensor{{d}, norm_.mean};
+  f.tensors["norm.std"] = st::Tensor{{d}, norm_.std};
+  st::write_file(path, f);
+}
+
+std::unique_ptr<Trainer> Trainer::resume(const std::string& path, int epochs_override) {
+  st::File f = st::read_file(path);
+  auto meta = [&](const char* key) -> const std::string& {
+    auto it = f.metadata.find(key);
+    if (it == f.metadata.end())
+      throw FormatError(path + ": not a GDPnet checkpoint (metadata '" + key + "' is missing)");
+    return it->second;
+  };
+  if (meta("format") != kCheckpointFormat)
+    throw FormatError(path + ": not a GDPnet checkpoint (format is '" + meta("format") + "')");
+  if (meta("format_version") != std::to_string(kCheckpointVersion))
+    throw FormatError(path + ": checkpoint format_version '" + meta("format_version") +
+                      "' is not supported (expected " + std::to_string(kCheckpointVersion) + ")");
+  const ModelConfig mc = model_config_from_json(meta("config"), path + ": metadata 'config'");
+  TrainConfig tc = train_config_from_json(meta("train_config"), path + ": metadata 'train_config'");
+  if (epochs_override > 0) tc.epochs = epochs_override;
+  std::vector<std::string> names;
+  json state;
+  try {
+    names = json::parse(meta("identities")).get<std::vector<std::string>>();
+    state = json::parse(meta("state"));
+  } catch (const std::exception& e) {
+    throw FormatError(path + ": metadata 'identities' or 'state' is malformed (" + e.what() + ")");
+  }
+  std::unique_ptr<Trainer> t;
+  try {
+    t = std::make_unique<Trainer>(mc, tc, names);
+  } catch (const InvalidArgument& e) {
+    throw FormatError(path + ": " + e.what());
+  }
+  const ParamLayout& layout = t->net_.layout();
+  for (int i : layout.present()) {
+    const ParamInfo& p = layout[i];
+    for (const auto& [prefix, buf] : {std::pair<const char*, AVec<float>*>{"param.", &t->params_},
+                                      {"adam_m.", &t->adam_m_}, {"adam_v.", &t->adam_v_}}) {
+      const std::string name = std::string(prefix) + p.name;
+      auto it = f.tensors.find(name);
+      if (it == f.tensors.end()) throw FormatError(path + ": tensor '" + name + "' is missing");
+      if (it->second.shape != p.shape)
+        throw FormatError(path + ": tensor '" + name + "' has the wrong shape for the config");
+      std::copy(it->second.data.begin(), it->second.data.end(), buf->begin() + p.offset);
+    }
+  }
+  for (const char* key : {"norm.mean", "norm.std"}) {
+    auto it = f.tensors.find(key);
+    if (it == f.tensors.end() || it->second.shape != std::vector<int64_t>{mc.feature_dim})
+      throw FormatError(path + ": tensor '" + key + "' is missing or has the wrong shape");
+    (std::string(key) == "norm.mean" ? t->norm_.mean : t->norm_.std) = it->second.data;
+  }
+  try {
+    t->epoch_ = state.at("epoch").get<int>();
+    t->step_in_epoch_ = state.at("step_in_epoch").get<int64_t>();
+    t->global_step_ = state.at("global_step").get<int64_t>();
+    const auto sums = state.at("sums").get<std::vector<double>>();
+    if (sums.size() != 4) throw FormatError("sums");
+    std::copy(sums.begin(), sums.end(), t->sums_);
+    t->epoch_seconds_ = state.at("epoch_seconds").get<double>();
+    for (const auto& h : state.at("history")) t->history_.push_back(stats_from_json(h));
+  } catch (const std::exception& e) {
+    throw FormatError(path + ": metadata 'state' is malformed (" + e.what() + ")");
+  }
+  if (t->epoch_ < 0 || t->step_in_epoch_ < 0 || t->global_step_ < 0)
+    throw FormatError(path + ": metadata 'state' has negative counters");
+  t->initialized_ = true;
+  return t;
+}
+
+}  // namespace gdpnet
