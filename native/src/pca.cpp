@@ -42,6 +42,15 @@ constexpr double kRelativeRankTol = 1e-6;
 /// Columns per block when a chunk is widened to double piecewise (rows-small path).
 constexpr int64_t kColumnBlock = 1024;
 
+// Task sizes of the streamed float GEMMs of the randomized path. Each task is one
+// single-threaded Eigen GEMM writing its own part of the output, scheduled
+// dynamically: this runs at ~75-90% of the two-core peak here, also when another
+// process takes a core away, where Eigen's own barrier-synchronised parallel GEMM
+// loses half or more, and the result does not depend on the scheduling.
+constexpr int64_t kSlabRows = 256;   ///< rows of X per task of Y = X W
+constexpr int64_t kBlockCols = 512;  ///< columns of X per task of Z = X^T Q
+constexpr int64_t kDepthRows = 512;  ///< rows per GEMM inside a task of Z = X^T Q
+
 /// Sets the OpenMP thread count for the lifetime of the object (when `threads` > 0)
 /// and restores the previous maximum afterwards, also when an exception escapes.
 class ThreadScope {
@@ -349,8 +358,45 @@ PcaResult exact_by_gram(ChunkStream& stream, int k, const PcaConfig& config) {
   return assemble(cand, sv, k, config.seed, mean, false);
 }
 
+/// out.topRows(n) = x * w for the (n x dim) chunk `x` and the (dim x l) panel `w`;
+/// one task per slab of rows (disjoint outputs).
+void chunk_times(const MapR<float>& x, const MatF& w, MatR<float>& out) {
+  const int64_t n = x.rows();
+  const int64_t slabs = (n + kSlabRows - 1) / kSlabRows;
+#pragma omp parallel for schedule(dynamic) if (slabs > 1)
+  for (int64_t s = 0; s < slabs; ++s) {
+    const int64_t r0 = s * kSlabRows;
+    const int64_t r = std::min(kSlabRows, n - r0);
+    out.middleRows(r0, r).noalias() = x.middleRows(r0, r) * w;
+  }
+}
+
+/// z += x^T q for the (n x dim) chunk `x` and the matching (n x l) rows `q` of the
+/// panel; one task per block of columns of `x` (disjoint rows of z), each summing its
+/// depth slabs in float before adding to the double accumulator. Returns false when a
+/// partial product is not finite.
+bool chunk_transpose_times(const MapR<float>& x, const Eigen::Ref<const MatF>& q, MatD& z) {
+  const int64_t n = x.rows(), dim = x.cols(), l = q.cols();
+  const int64_t blocks = (dim + kBlockCols - 1) / kBlockCols;
+  int bad = 0;
+#pragma omp parallel for schedule(dynamic) reduction(| : bad) if (blocks > 1)
+  for (int64_t b = 0; b < blocks; ++b) {
+    const int64_t c0 = b * kBlockCols;
+    const int64_t w = std::min(kBlockCols, dim - c0);
+    MatF part = MatF::Zero(w, l);
+    for (int64_t r0 = 0; r0 < n; r0 += kDepthRows) {
+      const int64_t r = std::min(kDepthRows, n - r0);
+      part.noalias() += x.block(r0, c0, r, w).transpose() * q.middleRows(r0, r);
+    }
+    if (!part.allFinite()) bad = 1;
+    z.middleRows(c0, w) += part.cast<double>();
+  }
+  return bad == 0;
+}
+
 /// Randomized path: subspace iteration on the centred data with l = k + oversample
-/// (at most min(rows, dim)) columns; float GEMM per chunk, double panels and QR.
+/// (at most min(rows, dim)) columns. Passes over the data: 2 + 2 * power_iterations,
+/// each one float GEMM per chunk; panels, QR and the final SVD in double.
 PcaResult randomized(ChunkStream& stream, int k, const PcaConfig& config) {
   const int64_t n = stream.rows(), dim = stream.dim();
   const int64_t l = std::min<int64_t>({static_cast<int64_t>(k) + config.oversample, n, dim});
@@ -364,67 +410,60 @@ PcaResult randomized(ChunkStream& stream, int k, const PcaConfig& config) {
       for (int64_t j = 0; j < dim; ++j) omega(j, c) = normal(rng);
   }
 
-  // Pass 1: column sums (mean, finiteness) and Y = X Omega, fused.
-  MatD y(n, l);
-  MatF ychunk(stream.chunk_rows(), l);
+  MatR<float> ychunk(stream.chunk_rows(), l);
   VecX<double> mean = VecX<double>::Zero(dim);
-  stream.for_each([&](int64_t begin, const auto& block) {
-    const int64_t rows_here = block.rows();
-    add_column_sums(block.data(), rows_here, dim, mean.data());
-    if (!mean.allFinite()) stream.throw_nonfinite(begin, block);
-    ychunk.topRows(rows_here).noalias() = block * omega;
-    y.middleRows(begin, rows_here) = ychunk.topRows(rows_here).cast<double>();
-  });
-  if (config.center) {
-    mean /= static_cast<double>(n);
-    // Xc Omega = X Omega - 1 (mean^T Omega)
-    const Eigen::RowVectorXd shift = mean.transpose() * omega.cast<double>();
-    y.rowwise() -= shift;
-  } else {
-    mean.setZero();
-  }
-  omega.resize(0, 0);
 
-  MatF panel_f;  // float copy of the current orthonormal panel (Q or Z)
-  MatF zchunk(dim, l);
-  // Z = Xc^T Q = X^T Q - mean (1^T Q), streamed; Q is given in float.
-  const auto times_transpose = [&](const MatF& q) {
-    MatD z = MatD::Zero(dim, l);
-    Eigen::RowVectorXd qsum = Eigen::RowVectorXd::Zero(l);
-    stream.for_each([&](int64_t begin, const auto& block) {
-      const int64_t rows_here = block.rows();
-      zchunk.noalias() = block.transpose() * q.middleRows(begin, rows_here);
-      if (!zchunk.allFinite()) stream.throw_nonfinite(begin, block);
-      z += zchunk.cast<double>();
-      qsum += q.middleRows(begin, rows_here).cast<double>().colwise().sum();
-    });
-    if (config.center) z.noalias() -= mean * qsum;
-    return z;
-  };
-  // Y = Xc Z = X Z - 1 (mean^T Z), streamed; Z is given in float.
-  const auto times = [&](const MatF& z) {
+  // Y = Xc W = X W - 1 (mean^T W), streamed. In the first pass (first_pass = true)
+  // the column sums are accumulated too (mean, finiteness); the mean is applied after.
+  const auto times = [&](const MatF& w, bool first_pass) {
     MatD out(n, l);
-    stream.for_each([&](int64_t begin, const auto& block) {
+    stream.for_each([&](int64_t begin, const MapR<float>& block) {
       const int64_t rows_here = block.rows();
-      ychunk.topRows(rows_here).noalias() = block * z;
+      if (first_pass) {
+        add_column_sums(block.data(), rows_here, dim, mean.data());
+        if (!mean.allFinite()) stream.throw_nonfinite(begin, block);
+      }
+      chunk_times(block, w, ychunk);
       if (!ychunk.topRows(rows_here).allFinite()) stream.throw_nonfinite(begin, block);
       out.middleRows(begin, rows_here) = ychunk.topRows(rows_here).cast<double>();
     });
+    if (first_pass) {
+      if (config.center) {
+        mean /= static_cast<double>(n);
+      } else {
+        mean.setZero();
+      }
+    }
     if (config.center) {
-      const Eigen::RowVectorXd shift = mean.transpose() * z.cast<double>();
+      const Eigen::RowVectorXd shift = mean.transpose() * w.cast<double>();
       out.rowwise() -= shift;
     }
     return out;
   };
+  // Z = Xc^T Q = X^T Q - mean (1^T Q), streamed.
+  const auto times_transpose = [&](const MatF& q) {
+    MatD z = MatD::Zero(dim, l);
+    stream.for_each([&](int64_t begin, const MapR<float>& block) {
+      if (!chunk_transpose_times(block, q.middleRows(begin, block.rows()), z))
+        stream.throw_nonfinite(begin, block);
+    });
+    if (config.center) {
+      const Eigen::RowVectorXd qsum = q.cast<double>().colwise().sum();
+      z.noalias() -= mean * qsum;
+    }
+    return z;
+  };
 
-  panel_f = orthonormal_columns(std::move(y)).cast<float>();
+  MatF panel = orthonormal_columns(times(omega, true)).cast<float>();  // Q
+  omega.resize(0, 0);
   for (int it = 0; it < config.power_iterations; ++it) {
-    panel_f = orthonormal_columns(times_transpose(panel_f)).cast<float>();
-    panel_f = orthonormal_columns(times(panel_f)).cast<float>();
+    panel = orthonormal_columns(times_transpose(panel)).cast<float>();  // Z
+    panel = orthonormal_columns(times(panel, false)).cast<float>();     // Q
   }
   // B^T = Xc^T Q (dim x l); its left singular vectors are the components.
-  const MatD bt = times_transpose(panel_f);
-  panel_f.resize(0, 0);
+  const MatD bt = times_transpose(panel);
+  panel.resize(0, 0);
+  ychunk.resize(0, 0);
 
   Eigen::BDCSVD<MatD> svd(bt, Eigen::ComputeThinU);
   const int m = static_cast<int>(std::min<int64_t>(k, l));

@@ -1,0 +1,38 @@
+"""GDPnet for Blender: speech-driven 3D facial animation.
+
+The maths runs in the C++ core (``gdpnet._native``); this package re-exports it and
+adds the command line (``python3 -m gdpnet``) and small Python helpers.
+
+    import gdpnet
+    model = gdpnet.Model.load("model.safetensors")
+    verts = model.predict(features, template, style="FaceTalk_170728_03272_TA")
+"""
+try:
+    from ._native import (  # noqa: F401
+        MODEL_FORMAT_VERSION,
+        Cancelled,
+        Constraint,
+        FormatError,
+        Model,
+        ModelConfig,
+        TrainConfig,
+        Trainer,
+        __version__,
+        apply_variant,
+        max_threads,
+        parse_constraint,
+        pca,
+    )
+except ImportError as exc:  # pragma: no cover - only without a build
+    raise ImportError(
+        "gdpnet's native module is not built. From the repository root run "
+        "'bash scripts/build.sh' (or 'bash .ci/run'); see README.md. (" + str(exc) + ")"
+    ) from exc
+
+from .training import make_configs, train  # noqa: E402,F401
+
+__all__ = [
+    "MODEL_FORMAT_VERSION", "Cancelled", "Constraint", "FormatError", "Model", "ModelConfig",
+    "TrainConfig", "Trainer", "__version__", "apply_variant", "make_configs", "max_threads",
+    "parse_constraint", "pca", "train",
+]

@@ -1,0 +1,140 @@
+"""``python3 -m gdpnet bench``: speed and memory figures of the native core.
+
+Each figure is measured in a fresh child process so that its peak memory (the
+process's high-water mark of resident memory, VmHWM) belongs to that figure alone.
+Times are medians over --repeats runs after a warm-up.
+"""
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import time
+
+import numpy as np
+
+
+def _peak_mib() -> float:
+    with open("/proc/self/status") as f:
+        for line in f:
+            if line.startswith("VmHWM:"):
+                return int(line.split()[1]) / 1024.0
+    import resource
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
+def _synthetic(frames: int, n: int, seed: int = 0):
+    """Random but well-formed data of the paper's sizes (D=29, S=8, latent 64)."""
+    rng = np.random.default_rng(seed)
+    template = rng.normal(0, 0.1, (1, n, 3)).astype(np.float32)
+    vertices = template + rng.normal(0, 1e-3, (frames, n, 3)).astype(np.float32)
+    starts = np.zeros(frames, np.uint8)
+    starts[::200] = 1
+    return {
+        "features": rng.normal(0, 1, (frames, 16, 29)).astype(np.float32),
+        "vertices": vertices,
+        "templates": template,
+        "template_index": np.zeros(frames, np.int32),
+        "identity": (np.arange(frames) // 200 % 8).astype(np.int32),
+        "sequence_start": starts,
+        "rhat": rng.normal(0, 1, (frames, 64)).astype(np.float32),
+    }
+
+
+def _trainer(data, n: int, threads: int, epochs: int = 1):
+    from .training import make_configs
+    from ._native import Trainer
+
+    mc, tc = make_configs("f", num_vertices=n, epochs=epochs, threads=threads)
+    t = Trainer(mc, tc, [f"id{i}" for i in range(8)])
+    t.initialize(data)
+    return t
+
+
+def _child_infer(args) -> list[dict]:
+    n, frames = args.vertices, args.frames
+    data = _synthetic(256, n)
+    model = _trainer(data, n, args.threads).model()
+    del data
+    feats = np.random.default_rng(1).normal(0, 1, (frames, 16, 29)).astype(np.float32)
+    template = np.zeros((n, 3), np.float32)
+    model.predict(feats, template, threads=args.threads)  # warm-up
+    times = []
+    for _ in range(args.repeats):
+        t0 = time.perf_counter()
+        model.predict(feats, template, threads=args.threads)
+        times.append(time.perf_counter() - t0)
+    med = float(np.median(times))
+    coeff_times = []
+    for _ in range(args.repeats):
+        t0 = time.perf_counter()
+        model.predict_coefficients(feats, threads=args.threads)
+        coeff_times.append(time.perf_counter() - t0)
+    return [
+        {"name": "infer_frames_per_s", "value": round(frames / med, 1), "unit": "frames/s",
+         "frames": frames, "vertices": n},
+        {"name": "infer_coeffs_frames_per_s", "value": round(frames / float(np.median(coeff_times)), 1),
+         "unit": "frames/s", "frames": frames},
+        {"name": "infer_peak_mib", "value": round(_peak_mib(), 1), "unit": "MiB"},
+    ]
+
+
+def _child_train(args) -> list[dict]:
+    n = args.vertices
+    frames = 2048
+    data = _synthetic(frames, n)
+    t0 = time.perf_counter()
+    trainer = _trainer(data, n, args.threads)
+    init_s = time.perf_counter() - t0
+    rng = np.random.default_rng(2)
+    trainer.step(data, rng.integers(0, frames, 64))  # warm-up
+    times = []
+    for _ in range(args.repeats):
+        idx = rng.integers(0, frames, 64)
+        t0 = time.perf_counter()
+        trainer.step(data, idx)
+        times.append(time.perf_counter() - t0)
+    t0 = time.perf_counter()
+    trainer.run(data)  # one whole epoch (32 steps) through the public training loop
+    epoch_s = time.perf_counter() - t0
+    step_ms = float(np.median(times)) * 1e3
+    data_mib = sum(a.nbytes for a in data.values()) / 2**20
+    return [
+        {"name": "train_step_ms", "value": round(step_ms, 2), "unit": "ms", "variant": "f",
+         "frames_per_step": 128, "vertices": n},
+        {"name": "train_epoch_vocaset_est_s", "value": round(step_ms * 1280 / 1e3, 1), "unit": "s",
+         "note": "1,280 steps of the measured median"},
+        {"name": "train_run_epoch_s", "value": round(epoch_s, 3), "unit": "s", "steps": frames // 64},
+        {"name": "train_init_s", "value": round(init_s, 3), "unit": "s", "frames": frames,
+         "note": "feature statistics + PCA of the displacements + weight init"},
+        {"name": "train_peak_mib", "value": round(_peak_mib(), 1), "unit": "MiB",
+         "data_mib": round(data_mib, 1)},
+    ]
+
+
+def main(args) -> int:
+    if args.only:
+        rows = _child_infer(args) if args.only == "infer" else _child_train(args)
+        for r in rows:
+            print(json.dumps(r))
+        return 0
+    rows = []
+    for part in ("infer", "train"):
+        cmd = [sys.executable, "-m", "gdpnet", "bench", "--only", part, "--repeats", str(args.repeats),
+               "--frames", str(args.frames), "--vertices", str(args.vertices),
+               "--threads", str(args.threads)]
+        env = dict(os.environ)
+        pkg_root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+        env["PYTHONPATH"] = pkg_root + os.pathsep + env.get("PYTHONPATH", "")
+        out = subprocess.run(cmd, capture_output=True, text=True, env=env)
+        if out.returncode != 0:
+            print(out.stderr, file=sys.stderr)
+            return out.returncode
+        rows += [json.loads(line) for line in out.stdout.splitlines() if line.strip()]
+    for r in rows:
+        if args.json:
+            print(json.dumps(r), flush=True)
+        else:
+            print(f"{r['name']:<28} {r['value']:>12} {r['unit']}")
+    return 0

@@ -1,0 +1,73 @@
+"""The ``python3 -m gdpnet`` command line."""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+
+def _cmd_info(args) -> int:
+    from ._native import Model
+
+    model = Model.load(args.model)
+    c = model.config
+    info = {
+        "path": args.model,
+        "num_vertices": c.num_vertices, "feature_type": c.feature_type, "feature_dim": c.feature_dim,
+        "fps": c.fps, "identities": list(model.identity_names), "dense": c.dense,
+        "attention": c.attention, "latent": c.latent, "num_coeffs": c.num_coeffs,
+        "metadata": dict(model.metadata),
+    }
+    print(json.dumps(info, indent=None if args.json else 2))
+    return 0
+
+
+def _cmd_bench(args) -> int:
+    from . import bench
+
+    return bench.main(args)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="python3 -m gdpnet",
+        description="GDPnet: speech-driven 3D facial animation (C++ core). "
+                    "Subcommands print their own --help.")
+    from . import __version__
+    p.add_argument("--version", action="version", version=f"gdpnet {__version__}")
+    sub = p.add_subparsers(dest="command", metavar="COMMAND")
+
+    b = sub.add_parser("bench", help="measure inference and training speed and peak memory",
+                       description="Prints one line per figure; with --json each line is "
+                                   '{"name": ..., "value": ..., "unit": ...}.')
+    b.add_argument("--json", action="store_true", help="JSON lines instead of a table")
+    b.add_argument("--repeats", type=int, default=30, help="timed repetitions (median reported)")
+    b.add_argument("--frames", type=int, default=600, help="frames per inference call")
+    b.add_argument("--vertices", type=int, default=5023, help="mesh size N")
+    b.add_argument("--threads", type=int, default=0, help="threads (0 = all cores)")
+    b.add_argument("--only", choices=["infer", "train"], help=argparse.SUPPRESS)
+    b.set_defaults(func=_cmd_bench)
+
+    i = sub.add_parser("info", help="print a model file's configuration and metadata")
+    i.add_argument("model", help="model file (.safetensors)")
+    i.add_argument("--json", action="store_true", help="one-line JSON")
+    i.set_defaults(func=_cmd_info)
+    return p
+
+
+def main(argv=None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, "func", None):
+        parser.print_help()
+        return 2
+    from ._native import Cancelled, FormatError
+
+    try:
+        return args.func(args)
+    except (FormatError, ValueError, FileNotFoundError) as exc:
+        print(f"gdpnet {args.command}: error: {exc}", file=sys.stderr)
+        return 1
+    except (Cancelled, KeyboardInterrupt):
+        print(f"gdpnet {args.command}: cancelled", file=sys.stderr)
+        return 130
