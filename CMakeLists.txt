@@ -1,5 +1,7 @@
 cmake_minimum_required(VERSION 3.18)
-project(gdpnet VERSION 0.1.0 LANGUAGES CXX)
+# The version lives in VERSION only (pyproject.toml reads it too).
+file(STRINGS "${CMAKE_CURRENT_SOURCE_DIR}/VERSION" GDPNET_VERSION_STRING LIMIT_COUNT 1)
+project(gdpnet VERSION ${GDPNET_VERSION_STRING} LANGUAGES CXX)
 
 # Release by default: the speed targets assume optimised code.
 if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)

@@ -4,12 +4,15 @@
 // 82,000 rows x 15,069 columns (4.9 GB as float32) of synthetic low-rank-plus-noise
 // data, generated chunk by chunk inside the RowSource (the matrix is never stored):
 //   row r = sum_t c_t(r) b_t + sigma * noise(r, .),
-// with 16 orthonormal planted directions b_t, coefficients of decaying scale and
-// uniform noise, both from a counter-based hash (so any chunk can be regenerated).
+// with 16 orthonormal planted directions b_t and coefficients of decaying scale from
+// a counter-based hash; the noise of row r is the window [o(r), o(r) + dim) of one
+// fixed table of 2^22 uniform values, o(r) a hash of r (uncorrelated across rows, and
+// cheap: the source costs about what a memory-bound displacement source would).
+// Any chunk can be regenerated identically.
 //
-// Build (from the repository root):
-//   g++ -std=c++17 -O3 -DNDEBUG -march=native -fopenmp -Inative/include \
-//       -isystem /usr/include/eigen3 native/src/pca.cpp cpp_tests/bench_pca_main.cpp \
+// Build (from the repository root), then run /tmp/bench_pca:
+//   g++ -std=c++17 -O3 -DNDEBUG -march=native -fopenmp -Inative/include
+//       -isystem /usr/include/eigen3 native/src/pca.cpp cpp_tests/bench_pca_main.cpp
 //       -o /tmp/bench_pca
 // Usage: bench_pca [power_iterations=2] [chunk_rows=2048] [threads=0]
 // Prints on stdout one JSON line per metric:
@@ -29,6 +32,7 @@
 #include <fstream>
 #include <random>
 #include <string>
+#include <vector>
 
 namespace {
 
@@ -36,6 +40,7 @@ constexpr int64_t kRows = 82000;
 constexpr int64_t kDim = 15069;
 constexpr int kPlanted = 16;
 constexpr float kNoise = 0.01f;
+constexpr int64_t kTable = int64_t{1} << 22;
 
 /// 32-bit integer hash with good avalanche (counter-based random numbers).
 inline uint32_t mix(uint32_t h) {
@@ -54,6 +59,7 @@ inline float uniform(uint32_t h) { return static_cast<float>(static_cast<int32_t
 struct Synthetic {
   gdpnet::MatR<float> basis;  // (kPlanted, kDim), orthonormal rows
   Eigen::VectorXf scale;      // coefficient scale of each planted direction
+  std::vector<float> noise;   // kTable uniform values in [-kNoise, kNoise)
 
   /// Draws the planted basis from a seeded Gaussian and orthonormalises it.
   Synthetic() : scale(kPlanted) {
@@ -67,24 +73,34 @@ struct Synthetic {
     q.applyOnTheLeft(qr.householderQ());
     basis = q.transpose().cast<float>();
     for (int t = 0; t < kPlanted; ++t) scale(t) = 10.0f * std::exp(-t / 3.0f);
+    noise.resize(kTable);
+    for (int64_t i = 0; i < kTable; ++i)
+      noise[i] = kNoise * uniform(mix(static_cast<uint32_t>(i) * 0x85EBCA77u + 0xA511E9B3u));
   }
 
-  /// Writes rows [begin, begin + rows) into `out` (row-major, kDim floats per row).
+  /// Writes rows [begin, begin + rows) into `out` (row-major, kDim floats per row):
+  /// one fused pass per tile of columns (the basis tile stays in cache), rows in parallel.
   void fill(int64_t begin, int64_t rows, float* out) const {
-    gdpnet::MatR<float> coeffs(rows, kPlanted);
+    constexpr int64_t kTile = 1024;
+#pragma omp parallel for schedule(dynamic, 16)
     for (int64_t i = 0; i < rows; ++i) {
       const uint32_t r = static_cast<uint32_t>(begin + i);
+      float c[kPlanted];
       for (int t = 0; t < kPlanted; ++t)
-        coeffs(i, t) = scale(t) * uniform(mix(r * 0x9E3779B1u + static_cast<uint32_t>(t) + 1u));
-    }
-    gdpnet::MapR<float> x(out, rows, kDim);
-    x.noalias() = coeffs * basis;
-#pragma omp parallel for schedule(static)
-    for (int64_t i = 0; i < rows; ++i) {
-      const uint32_t seed = mix(static_cast<uint32_t>(begin + i) ^ 0xA511E9B3u);
+        c[t] = scale(t) * uniform(mix(r * 0x9E3779B1u + static_cast<uint32_t>(t) + 1u));
+      const int64_t offset = mix(r ^ 0xA511E9B3u) % (kTable - kDim);
+      const float* table = noise.data() + offset;
       float* row = out + i * kDim;
-      for (int64_t j = 0; j < kDim; ++j)
-        row[j] += kNoise * uniform(mix(seed + static_cast<uint32_t>(j) * 0x85EBCA77u));
+      const float* b = basis.data();
+      for (int64_t j0 = 0; j0 < kDim; j0 += kTile) {
+        const int64_t j1 = std::min(kDim, j0 + kTile);
+#pragma omp simd
+        for (int64_t j = j0; j < j1; ++j) {
+          float v = table[j];
+          for (int t = 0; t < kPlanted; ++t) v += c[t] * b[t * kDim + j];
+          row[j] = v;
+        }
+      }
     }
   }
 };
