@@ -4,10 +4,11 @@
 // 82,000 rows x 15,069 columns (4.9 GB as float32) of synthetic low-rank-plus-noise
 // data, generated chunk by chunk inside the RowSource (the matrix is never stored):
 //   row r = sum_t c_t(r) b_t + sigma * noise(r, .),
-// with 16 orthonormal planted directions b_t and coefficients of decaying scale from
-// a counter-based hash; the noise of row r is the window [o(r), o(r) + dim) of one
-// fixed table of 2^22 uniform values, o(r) a hash of r (uncorrelated across rows, and
-// cheap: the source costs about what a memory-bound displacement source would).
+// with 16 orthonormal planted directions b_t. To keep the source cheap (about the
+// cost of a memory-bound displacement source), row r is a_r * P[p(r)] + noise: P holds
+// 256 prototype rows sum_t c_t b_t with coefficients of decaying scale, a_r and p(r)
+// come from a counter-based hash, and the noise is the window [o(r), o(r) + dim) of
+// one fixed table of 2^22 uniform values (o(r) a hash too; uncorrelated across rows).
 // Any chunk can be regenerated identically.
 //
 // Build (from the repository root), then run /tmp/bench_pca:
@@ -41,6 +42,7 @@ constexpr int64_t kDim = 15069;
 constexpr int kPlanted = 16;
 constexpr float kNoise = 0.01f;
 constexpr int64_t kTable = int64_t{1} << 22;
+constexpr int kPrototypes = 256;
 
 /// 32-bit integer hash with good avalanche (counter-based random numbers).
 inline uint32_t mix(uint32_t h) {
@@ -55,14 +57,16 @@ inline uint32_t mix(uint32_t h) {
 /// Uniform value in [-1, 1) from a hash.
 inline float uniform(uint32_t h) { return static_cast<float>(static_cast<int32_t>(h)) * 4.656613e-10f; }
 
-/// Synthetic data: the planted orthonormal basis (rows) and the generator of any chunk.
+/// Synthetic data: the planted basis, the prototypes, the noise table, and the
+/// generator of any chunk.
 struct Synthetic {
-  gdpnet::MatR<float> basis;  // (kPlanted, kDim), orthonormal rows
-  Eigen::VectorXf scale;      // coefficient scale of each planted direction
-  std::vector<float> noise;   // kTable uniform values in [-kNoise, kNoise)
+  gdpnet::MatR<float> basis;       // (kPlanted, kDim), orthonormal rows
+  gdpnet::MatR<float> prototypes;  // (kPrototypes, kDim), in the span of the basis
+  std::vector<float> noise;        // kTable uniform values in [-kNoise, kNoise)
 
-  /// Draws the planted basis from a seeded Gaussian and orthonormalises it.
-  Synthetic() : scale(kPlanted) {
+  /// Draws the planted basis from a seeded Gaussian, orthonormalises it, and builds
+  /// the prototypes and the noise table.
+  Synthetic() {
     std::mt19937_64 rng(12345);
     std::normal_distribution<double> normal(0.0, 1.0);
     Eigen::MatrixXd g(kDim, kPlanted);
@@ -72,35 +76,30 @@ struct Synthetic {
     Eigen::MatrixXd q = Eigen::MatrixXd::Identity(kDim, kPlanted);
     q.applyOnTheLeft(qr.householderQ());
     basis = q.transpose().cast<float>();
-    for (int t = 0; t < kPlanted; ++t) scale(t) = 10.0f * std::exp(-t / 3.0f);
+
+    gdpnet::MatR<float> coeffs(kPrototypes, kPlanted);
+    for (int p = 0; p < kPrototypes; ++p)
+      for (int t = 0; t < kPlanted; ++t)
+        coeffs(p, t) = 10.0f * std::exp(-t / 3.0f) *
+                       uniform(mix(static_cast<uint32_t>(p * kPlanted + t) + 1u));
+    prototypes = coeffs * basis;
+
     noise.resize(kTable);
     for (int64_t i = 0; i < kTable; ++i)
       noise[i] = kNoise * uniform(mix(static_cast<uint32_t>(i) * 0x85EBCA77u + 0xA511E9B3u));
   }
 
-  /// Writes rows [begin, begin + rows) into `out` (row-major, kDim floats per row):
-  /// one fused pass per tile of columns (the basis tile stays in cache), rows in parallel.
+  /// Writes rows [begin, begin + rows) into `out` (row-major, kDim floats per row).
   void fill(int64_t begin, int64_t rows, float* out) const {
-    constexpr int64_t kTile = 1024;
-#pragma omp parallel for schedule(dynamic, 16)
+#pragma omp parallel for schedule(static)
     for (int64_t i = 0; i < rows; ++i) {
       const uint32_t r = static_cast<uint32_t>(begin + i);
-      float c[kPlanted];
-      for (int t = 0; t < kPlanted; ++t)
-        c[t] = scale(t) * uniform(mix(r * 0x9E3779B1u + static_cast<uint32_t>(t) + 1u));
-      const int64_t offset = mix(r ^ 0xA511E9B3u) % (kTable - kDim);
-      const float* table = noise.data() + offset;
+      const uint32_t h = mix(r * 0x9E3779B1u + 0x632BE5ABu);
+      const float a = 1.7320508f * uniform(mix(h));  // unit variance
+      const float* proto = prototypes.data() + static_cast<int64_t>(h % kPrototypes) * kDim;
+      const float* table = noise.data() + mix(r ^ 0xA511E9B3u) % (kTable - kDim);
       float* row = out + i * kDim;
-      const float* b = basis.data();
-      for (int64_t j0 = 0; j0 < kDim; j0 += kTile) {
-        const int64_t j1 = std::min(kDim, j0 + kTile);
-#pragma omp simd
-        for (int64_t j = j0; j < j1; ++j) {
-          float v = table[j];
-          for (int t = 0; t < kPlanted; ++t) v += c[t] * b[t * kDim + j];
-          row[j] = v;
-        }
-      }
+      for (int64_t j = 0; j < kDim; ++j) row[j] = a * proto[j] + table[j];
     }
   }
 };

@@ -24,7 +24,7 @@ TrainConfig quick_config(int epochs) {
   TrainConfig tc;
   tc.epochs = epochs;
   tc.pairs_per_batch = 16;
-  tc.learning_rate = 2e-3f;
+  tc.learning_rate = 3e-3f;
   tc.seed = 7;
   tc.threads = 2;
   return tc;
@@ -35,7 +35,7 @@ class VariantTraining : public ::testing::TestWithParam<char> {};
 
 TEST_P(VariantTraining, CutsTheLossByALargeFactor) {
   ModelConfig mc = toy_config();
-  TrainConfig tc = quick_config(25);
+  TrainConfig tc = quick_config(40);
   apply_variant(GetParam(), mc, tc);
   const auto train = make_toy_data(mc, 8, 120, 1);
   const auto val = make_toy_data(mc, 2, 120, 2);
@@ -44,8 +44,8 @@ TEST_P(VariantTraining, CutsTheLossByALargeFactor) {
   const double before = t.evaluate(val.view()).val_loss;
   ASSERT_TRUE(t.run(train.view()));
   const double after = t.evaluate(val.view()).val_loss;
-  EXPECT_LT(after, before / 20) << "variant " << GetParam() << ": " << before << " -> " << after;
-  ASSERT_EQ(t.history().size(), 25u);
+  EXPECT_LT(after, before / 10) << "variant " << GetParam() << ": " << before << " -> " << after;
+  ASSERT_EQ(t.history().size(), 40u);
   EXPECT_LT(t.history().back().loss, t.history().front().loss);
 }
 

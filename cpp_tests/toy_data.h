@@ -47,12 +47,15 @@ inline ModelConfig toy_config() {
 }
 
 /// `sequences` sequences of `length` frames, alternating between the two subjects.
-inline ToyData make_toy_data(const ModelConfig& cfg, int sequences, int length, uint64_t seed) {
+/// `seed` draws the articulation signals; the feature map, the motion basis and the
+/// templates come from `world_seed`, shared by training and validation sets.
+inline ToyData make_toy_data(const ModelConfig& cfg, int sequences, int length, uint64_t seed,
+                             uint64_t world_seed = 1234) {
   ToyData t;
   t.cfg = cfg;
   const int N = cfg.num_vertices, D = cfg.feature_dim, A = 3, W = cfg.window;
   const int64_t M = 3 * int64_t(N);
-  std::mt19937_64 rng(seed);
+  std::mt19937_64 rng(world_seed);
   std::normal_distribution<double> g(0.0, 1.0);
   std::vector<double> feat_map(size_t(D) * A), basis(size_t(M) * A), rmap(size_t(cfg.latent) * M);
   for (auto& v : feat_map) v = g(rng);
@@ -61,6 +64,7 @@ inline ToyData make_toy_data(const ModelConfig& cfg, int sequences, int length, 
   const int subjects = std::min(2, cfg.num_identities);
   for (int s = 0; s < subjects; ++s)
     for (int64_t j = 0; j < M; ++j) t.templates.push_back(float(0.1 * g(rng)));
+  rng.seed(seed);
   t.frames = int64_t(sequences) * length;
   for (int q = 0; q < sequences; ++q) {
     const int subj = q % subjects;

@@ -47,8 +47,8 @@ constexpr int64_t kColumnBlock = 1024;
 // dynamically: this runs at ~75-90% of the two-core peak here, also when another
 // process takes a core away, where Eigen's own barrier-synchronised parallel GEMM
 // loses half or more, and the result does not depend on the scheduling.
-constexpr int64_t kSlabRows = 256;   ///< rows of X per task of Y = X W
-constexpr int64_t kBlockCols = 512;  ///< columns of X per task of Z = X^T Q
+constexpr int64_t kSlabRows = 512;   ///< rows of X per task of Y = X W
+constexpr int64_t kBlockCols = 1024; ///< columns of X per task of Z = X^T Q
 constexpr int64_t kDepthRows = 512;  ///< rows per GEMM inside a task of Z = X^T Q
 
 /// Sets the OpenMP thread count for the lifetime of the object (when `threads` > 0)
@@ -140,12 +140,12 @@ class ChunkStream {
 };
 
 /// Adds the column sums of the row-major (n x dim) float block `x` to the double
-/// accumulators `acc` (dim entries). Parallel over column blocks, so each accumulator
-/// is summed in a fixed order and the result does not depend on the thread count.
+/// accumulators `acc` (dim entries). Parallel over column blocks (disjoint outputs), so
+/// each accumulator is summed in a fixed order whatever the thread count or schedule.
 void add_column_sums(const float* x, int64_t n, int64_t dim, double* acc) {
   const int64_t block = 512;
   const int64_t nblocks = (dim + block - 1) / block;
-#pragma omp parallel for schedule(static) if (n * dim > (int64_t{1} << 18))
+#pragma omp parallel for schedule(dynamic) if (n * dim > (int64_t{1} << 18))
   for (int64_t b = 0; b < nblocks; ++b) {
     const int64_t j0 = b * block;
     const int64_t j1 = std::min(dim, j0 + block);
