@@ -27,6 +27,7 @@
 #include <Eigen/SVD>
 
 #include <chrono>
+#include <ctime>
 #include <cstdint>
 #include <cstdio>
 #include <cstdlib>
@@ -114,6 +115,13 @@ double peak_rss_mib() {
   return -1.0;
 }
 
+/// CPU seconds used by this process so far (all threads).
+double cpu_seconds() {
+  timespec ts{};
+  clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
+  return static_cast<double>(ts.tv_sec) + 1e-9 * static_cast<double>(ts.tv_nsec);
+}
+
 /// Seconds elapsed since `t0`.
 double since(std::chrono::steady_clock::time_point t0) {
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
@@ -143,9 +151,11 @@ int main(int argc, char** argv) {
     std::fprintf(stderr, "source alone: %.3f s per pass over the data\n", since(t0));
   }
 
+  const double cpu0 = cpu_seconds();
   const auto t0 = std::chrono::steady_clock::now();
   const gdpnet::PcaResult r = gdpnet::pca_top_components(kRows, kDim, source, cfg);
   const double seconds = since(t0);
+  const double cpu = cpu_seconds() - cpu0;
 
   // Accuracy: cosines of the principal angles between the top-16 components and the
   // planted basis (1 = same subspace).
@@ -154,11 +164,12 @@ int main(int argc, char** argv) {
   Eigen::JacobiSVD<Eigen::MatrixXd> svd(overlap);
   const Eigen::MatrixXd gram = r.components.cast<double>() * r.components.cast<double>().transpose();
   std::fprintf(stderr,
-               "power_iterations=%d chunk_rows=%lld randomized=%d\n"
+               "power_iterations=%d chunk_rows=%lld randomized=%d cpu=%.2f s (%.2f cores busy)\n"
                "min cos(principal angle) top-%d vs planted: %.9f\n"
                "orthonormality error: %.3g\n"
                "singular values: s1=%.4g s16=%.4g s17=%.4g s50=%.4g\n",
                cfg.power_iterations, static_cast<long long>(cfg.chunk_rows), r.randomized ? 1 : 0,
+               cpu, cpu / seconds,
                kPlanted, svd.singularValues().minCoeff(),
                (gram - Eigen::MatrixXd::Identity(gram.rows(), gram.cols())).cwiseAbs().maxCoeff(),
                r.singular_values(0), r.singular_values(15), r.singular_values(16),

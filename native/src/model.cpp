@@ -110,7 +110,7 @@ void Model::run_chunks(int64_t frames, const float* features, const float* style
   std::atomic<int64_t> done{0};
   std::atomic<bool> stop{false};
   std::exception_ptr error;
-#pragma omp parallel num_threads(threads)
+#pragma omp parallel num_threads(int(std::min<int64_t>(threads, nchunks)))
   {
     Activations<float> act;
     act.resize(c, layout(), int(chunk));
