@@ -16,3 +16,7 @@ if(GDPNET_BUILD_PYTHON)
   set_tests_properties(python_tests PROPERTIES
     ENVIRONMENT "PYTHONPATH=${PROJECT_SOURCE_DIR};PYTHONDONTWRITEBYTECODE=1" TIMEOUT 900)
 endif()
+
+# Benchmark of the bounded-memory PCA at VOCASET scale (not a test: prints JSON lines).
+add_executable(gdpnet_bench_pca ${CMAKE_CURRENT_SOURCE_DIR}/bench_pca_main.cpp)
+target_link_libraries(gdpnet_bench_pca PRIVATE gdpnet_core)

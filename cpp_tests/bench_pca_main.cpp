@@ -21,20 +21,19 @@
 //   {"name":"pca_peak_mib","value":...,"unit":"MiB"}  peak resident set (VmHWM)
 // and on stderr the source's own cost per pass and the accuracy on the planted basis.
 
-#include "gdpnet/pca.h"
-
 #include <Eigen/QR>
 #include <Eigen/SVD>
-
 #include <chrono>
-#include <ctime>
 #include <cstdint>
 #include <cstdio>
 #include <cstdlib>
+#include <ctime>
 #include <fstream>
 #include <random>
 #include <string>
 #include <vector>
+
+#include "gdpnet/pca.h"
 
 namespace {
 
@@ -56,7 +55,9 @@ inline uint32_t mix(uint32_t h) {
 }
 
 /// Uniform value in [-1, 1) from a hash.
-inline float uniform(uint32_t h) { return static_cast<float>(static_cast<int32_t>(h)) * 4.656613e-10f; }
+inline float uniform(uint32_t h) {
+  return static_cast<float>(static_cast<int32_t>(h)) * 4.656613e-10f;
+}
 
 /// Synthetic data: the planted basis, the prototypes, the noise table, and the
 /// generator of any chunk.
@@ -162,15 +163,15 @@ int main(int argc, char** argv) {
   const Eigen::MatrixXd overlap =
       r.components.topRows(kPlanted).cast<double>() * data.basis.cast<double>().transpose();
   Eigen::JacobiSVD<Eigen::MatrixXd> svd(overlap);
-  const Eigen::MatrixXd gram = r.components.cast<double>() * r.components.cast<double>().transpose();
+  const Eigen::MatrixXd gram =
+      r.components.cast<double>() * r.components.cast<double>().transpose();
   std::fprintf(stderr,
                "power_iterations=%d chunk_rows=%lld randomized=%d cpu=%.2f s (%.2f cores busy)\n"
                "min cos(principal angle) top-%d vs planted: %.9f\n"
                "orthonormality error: %.3g\n"
                "singular values: s1=%.4g s16=%.4g s17=%.4g s50=%.4g\n",
                cfg.power_iterations, static_cast<long long>(cfg.chunk_rows), r.randomized ? 1 : 0,
-               cpu, cpu / seconds,
-               kPlanted, svd.singularValues().minCoeff(),
+               cpu, cpu / seconds, kPlanted, svd.singularValues().minCoeff(),
                (gram - Eigen::MatrixXd::Identity(gram.rows(), gram.cols())).cwiseAbs().maxCoeff(),
                r.singular_values(0), r.singular_values(15), r.singular_values(16),
                r.singular_values(49));

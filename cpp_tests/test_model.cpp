@@ -16,11 +16,7 @@ using gdpnet::testing::make_toy_data;
 using gdpnet::testing::toy_config;
 
 namespace {
-std::string temp_path(const std::string& name) {
-  const auto dir = std::filesystem::temp_directory_path() / "gdpnet_model_tests";
-  std::filesystem::create_directories(dir);
-  return (dir / name).string();
-}
+std::string temp_path(const std::string& name) { return gdpnet::testing::temp_file("gdpnet_model_tests", name); }
 
 // A briefly trained model (1 epoch) and the data it came from.
 struct Fixture {

@@ -2,12 +2,12 @@
 // double-precision SVD of the centred matrix, chunking, determinism, rank deficiency,
 // scale invariance, argument and data errors, cancellation.
 
-#include "gdpnet/pca.h"
-
 #include <gtest/gtest.h>
 
 #include <Eigen/QR>
 #include <Eigen/SVD>
+
+#include "gdpnet/pca.h"
 
 #ifdef _OPENMP
 #include <omp.h>
@@ -229,7 +229,8 @@ TEST(Pca, ChunkSizeDoesNotMatterAndSeedIsDeterministic) {
 
 TEST(Pca, RankDeficientFillsOrthonormalRows) {
   // Rank 3 (after centring): k beyond the rank on every path.
-  const MatR<float> x = spectrum_matrix(100, 40, VecX<double>::LinSpaced(3, 6.0, 2.0), 0.0, 71, 2.0);
+  const MatR<float> x =
+      spectrum_matrix(100, 40, VecX<double>::LinSpaced(3, 6.0, 2.0), 0.0, 71, 2.0);
   const Reference ref = reference_svd(x);
   for (bool randomized : {false, true}) {
     for (int k : {10, 40}) {

@@ -14,11 +14,7 @@ using gdpnet::testing::make_toy_data;
 using gdpnet::testing::toy_config;
 
 namespace {
-std::string temp_path(const std::string& name) {
-  const auto dir = std::filesystem::temp_directory_path() / "gdpnet_trainer_tests";
-  std::filesystem::create_directories(dir);
-  return (dir / name).string();
-}
+std::string temp_path(const std::string& name) { return gdpnet::testing::temp_file("gdpnet_trainer_tests", name); }
 
 TrainConfig quick_config(int epochs) {
   TrainConfig tc;

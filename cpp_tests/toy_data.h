@@ -7,10 +7,19 @@
 #include "gdpnet/trainer.h"
 
 #include <cmath>
+#include <filesystem>
+#include <string>
 #include <random>
 #include <vector>
 
 namespace gdpnet::testing {
+
+/// A path `name` inside the folder `suite` of the system's temporary directory.
+inline std::string temp_file(const std::string& suite, const std::string& name) {
+  const auto dir = std::filesystem::temp_directory_path() / suite;
+  std::filesystem::create_directories(dir);
+  return (dir / name).string();
+}
 
 struct ToyData {
   ModelConfig cfg;

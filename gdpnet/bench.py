@@ -71,7 +71,16 @@ def _child_infer(args) -> list[dict]:
         t0 = time.perf_counter()
         model.predict_coefficients(feats, threads=args.threads)
         coeff_times.append(time.perf_counter() - t0)
+    # Ten minutes of audio at 60 fps through the coefficients path (what the basis bake
+    # uses): no per-frame vertex buffer is formed, so memory stays small.
+    long_feats = np.random.default_rng(3).normal(0, 1, (36000, 16, 29)).astype(np.float32)
+    t0 = time.perf_counter()
+    long_coeffs = model.predict_coefficients(long_feats, threads=args.threads)
+    long_s = time.perf_counter() - t0
+    assert long_coeffs.shape == (36000, model.config.num_coeffs)
     return [
+        {"name": "infer_coeffs_36000_frames_s", "value": round(long_s, 3), "unit": "s",
+         "note": "10 min at 60 fps, coefficients only"},
         {"name": "infer_frames_per_s", "value": round(frames / med, 1), "unit": "frames/s",
          "frames": frames, "vertices": n},
         {"name": "infer_coeffs_frames_per_s", "value": round(frames / float(np.median(coeff_times)), 1),

@@ -7,7 +7,8 @@ target_include_directories(gdpnet_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/includ
 target_link_libraries(gdpnet_core PUBLIC Eigen3::Eigen OpenMP::OpenMP_CXX nlohmann_json::nlohmann_json
                                          OpenMeshCore OpenMeshTools)
 target_compile_options(gdpnet_core PRIVATE ${GDPNET_WARNINGS} PUBLIC ${GDPNET_OPT_FLAGS})
-target_compile_definitions(gdpnet_core PUBLIC GDPNET_VERSION="${PROJECT_VERSION}")
+# All parallelism is the core's own (see gdpnet/parallel.h): Eigen stays single-threaded.
+target_compile_definitions(gdpnet_core PUBLIC GDPNET_VERSION="${PROJECT_VERSION}" EIGEN_DONT_PARALLELIZE)
 
 if(GDPNET_BUILD_PYTHON)
   set(PYBIND11_FINDPYTHON ON)

@@ -59,6 +59,16 @@ ProgressFn wrap_progress(const py::object& f) {
   };
 }
 
+PredictOptions predict_options(int threads, int64_t chunk_frames, const py::object& progress,
+                               const py::object& cancel) {
+  PredictOptions opt;
+  opt.threads = threads;
+  opt.chunk_frames = chunk_frames;
+  opt.progress = wrap_progress(progress);
+  opt.cancel = wrap_cancel(cancel);
+  return opt;
+}
+
 /// The style argument: an identity index, an identity name, or weights over identities.
 std::vector<float> resolve_style(const Model& m, const py::object& style) {
   if (style.is_none()) return m.style_from_index(0);
@@ -271,11 +281,7 @@ PYBIND11_MODULE(_native, m) {
             const auto w = resolve_style(s, style);
             const int64_t F = f.shape(0);
             py::array_t<float> out({py::ssize_t(F), py::ssize_t(s.config().num_coeffs)});
-            PredictOptions opt;
-            opt.threads = threads;
-            opt.chunk_frames = chunk_frames;
-            opt.progress = wrap_progress(progress);
-            opt.cancel = wrap_cancel(cancel);
+            const PredictOptions opt = predict_options(threads, chunk_frames, progress, cancel);
             float* o = out.mutable_data();
             {
               py::gil_scoped_release nogil;
@@ -301,11 +307,7 @@ PYBIND11_MODULE(_native, m) {
             const auto w = resolve_style(s, style);
             const int64_t F = f.shape(0);
             py::array_t<float> out({py::ssize_t(F), py::ssize_t(s.config().num_vertices), py::ssize_t(3)});
-            PredictOptions opt;
-            opt.threads = threads;
-            opt.chunk_frames = chunk_frames;
-            opt.progress = wrap_progress(progress);
-            opt.cancel = wrap_cancel(cancel);
+            const PredictOptions opt = predict_options(threads, chunk_frames, progress, cancel);
             float* o = out.mutable_data();
             {
               py::gil_scoped_release nogil;

@@ -1,6 +1,7 @@
 #include "gdpnet/model.h"
 
 #include "gdpnet/safetensors.h"
+#include "param_io.h"
 
 #include <nlohmann/json.hpp>
 #include <omp.h>
@@ -29,12 +30,59 @@ void check_norm(const FeatureNorm& n, int d, const std::string& what) {
                             " is not finite or its std is not positive");
 }
 
+}  // namespace
+
+namespace detail {
+
 std::string shape_str(const std::vector<int64_t>& s) {
   std::string out = "[";
   for (size_t i = 0; i < s.size(); ++i) out += (i ? ", " : "") + std::to_string(s[i]);
   return out + "]";
 }
-}  // namespace
+
+void put_params(st::File& f, const ParamLayout& layout, const std::string& prefix, const float* buf) {
+  for (int i : layout.present()) {
+    const ParamInfo& p = layout[i];
+    f.tensors[prefix + p.name] = st::Tensor{p.shape, std::vector<float>(buf + p.offset, buf + p.offset + p.size)};
+  }
+}
+
+void take_params(const st::File& f, const ParamLayout& layout, const std::string& prefix, float* buf,
+                 const std::string& what) {
+  for (int i : layout.present()) {
+    const ParamInfo& p = layout[i];
+    const std::string name = prefix + p.name;
+    auto it = f.tensors.find(name);
+    if (it == f.tensors.end()) throw FormatError(what + ": tensor '" + name + "' is missing");
+    if (it->second.shape != p.shape)
+      throw FormatError(what + ": tensor '" + name + "' has shape " + shape_str(it->second.shape) +
+                        ", the config needs " + shape_str(p.shape));
+    std::copy(it->second.data.begin(), it->second.data.end(), buf + p.offset);
+  }
+}
+
+void put_norm(st::File& f, const FeatureNorm& norm) {
+  const int64_t d = int64_t(norm.mean.size());
+  f.tensors["norm.mean"] = st::Tensor{{d}, norm.mean};
+  f.tensors["norm.std"] = st::Tensor{{d}, norm.std};
+}
+
+FeatureNorm take_norm(const st::File& f, int feature_dim, const std::string& what) {
+  FeatureNorm norm;
+  for (const char* key : {"norm.mean", "norm.std"}) {
+    auto it = f.tensors.find(key);
+    if (it == f.tensors.end()) throw FormatError(what + ": tensor '" + key + "' is missing");
+    if (it->second.shape != std::vector<int64_t>{feature_dim})
+      throw FormatError(what + ": tensor '" + key + "' has shape " + shape_str(it->second.shape) +
+                        ", expected [" + std::to_string(feature_dim) + "]");
+    (std::string(key) == "norm.mean" ? norm.mean : norm.std) = it->second.data;
+  }
+  return norm;
+}
+
+}  // namespace detail
+
+using detail::shape_str;
 
 Model::Model(ModelConfig config, std::vector<std::string> names, FeatureNorm norm,
              std::vector<float> params, std::map<std::string, std::string> extra)
@@ -174,16 +222,8 @@ void Model::save(const std::string& path) const {
   f.metadata["feature_type"] = config().feature_type;
   f.metadata["fps"] = json(config().fps).dump();
   for (const auto& [k, v] : extra_) f.metadata["extra." + k] = v;
-  for (int i : layout().present()) {
-    const ParamInfo& p = layout()[i];
-    st::Tensor t;
-    t.shape = p.shape;
-    t.data.assign(params_.begin() + p.offset, params_.begin() + p.offset + p.size);
-    f.tensors[p.name] = std::move(t);
-  }
-  const int64_t d = config().feature_dim;
-  f.tensors["norm.mean"] = st::Tensor{{d}, norm_.mean};
-  f.tensors["norm.std"] = st::Tensor{{d}, norm_.std};
+  detail::put_params(f, layout(), "", params_.data());
+  detail::put_norm(f, norm_);
   st::write_file(path, f);
 }
 
@@ -232,28 +272,12 @@ Model Model::load(const std::string& path) {
                       std::to_string(cfg.num_identities) + " identities");
   const ParamLayout layout(cfg);
   std::vector<float> params(size_t(layout.total()));
+  detail::take_params(f, layout, "", params.data(), what);
   std::set<std::string> expected{"norm.mean", "norm.std"};
-  for (int i : layout.present()) {
-    const ParamInfo& p = layout[i];
-    expected.insert(p.name);
-    auto it = f.tensors.find(p.name);
-    if (it == f.tensors.end()) throw FormatError(what + ": tensor '" + p.name + "' is missing");
-    if (it->second.shape != p.shape)
-      throw FormatError(what + ": tensor '" + p.name + "' has shape " + shape_str(it->second.shape) +
-                        ", the config needs " + shape_str(p.shape));
-    std::copy(it->second.data.begin(), it->second.data.end(), params.begin() + p.offset);
-  }
+  for (int i : layout.present()) expected.insert(layout[i].name);
   for (const auto& [name, t] : f.tensors)
     if (!expected.count(name)) throw FormatError(what + ": unexpected tensor '" + name + "'");
-  FeatureNorm norm;
-  for (const char* key : {"norm.mean", "norm.std"}) {
-    auto it = f.tensors.find(key);
-    if (it == f.tensors.end()) throw FormatError(what + ": tensor '" + key + "' is missing");
-    if (it->second.shape != std::vector<int64_t>{cfg.feature_dim})
-      throw FormatError(what + ": tensor '" + key + "' has shape " + shape_str(it->second.shape) +
-                        ", expected [" + std::to_string(cfg.feature_dim) + "]");
-    (std::string(key) == "norm.mean" ? norm.mean : norm.std) = it->second.data;
-  }
+  FeatureNorm norm = detail::take_norm(f, cfg.feature_dim, what);
   std::map<std::string, std::string> extra;
   for (const auto& [k, v] : f.metadata)
     if (k.rfind("extra.", 0) == 0) extra[k.substr(6)] = v;

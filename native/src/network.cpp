@@ -8,6 +8,7 @@
 #include "gdpnet/layers/recon_loss.h"
 #include "gdpnet/layers/se_attention.h"
 #include "gdpnet/layers/time_pool.h"
+#include "gdpnet/parallel.h"
 
 #include <algorithm>
 #include <cmath>
@@ -262,9 +263,8 @@ LossTerms Network<T>::loss_and_grad(const T* P, const FeatureNorm& norm, const B
   MapR<T> E(bt.residual, B, M);
   CMapR<T> Wout(P + L[ParamLayout::kOutW].offset, M, K);
   CMapV<T> bout(P + L[ParamLayout::kOutB].offset, M);
-  CMapR<T> C(a.c.data(), B, K);
   E.rowwise() += bout.transpose();
-  E.noalias() += C * Wout.transpose();
+  gemm_abt_add(B, M, K, a.c.data(), Wout.data(), bt.residual);
 
   LossTerms out;
   const ReconLoss rl = recon_loss_forward_backward(bt.pairs, M, c.num_vertices, 1.0, opt.lambda2,
@@ -273,10 +273,9 @@ LossTerms Network<T>::loss_and_grad(const T* P, const FeatureNorm& norm, const B
   out.velocity = rl.velocity;
 
   // Output layer backward: dW += E^T C, db += colsum(E), dC = E W.
-  MapR<T>(G + L[ParamLayout::kOutW].offset, M, K).noalias() += E.transpose() * C;
-  MapV<T>(G + L[ParamLayout::kOutB].offset, M) += E.colwise().sum().transpose();
-  MapR<T> dC(a.dc.data(), B, K);
-  dC.noalias() = E * Wout;
+  gemm_atb_add(B, M, K, bt.residual, a.c.data(), G + L[ParamLayout::kOutW].offset);
+  colsum_add(B, M, bt.residual, G + L[ParamLayout::kOutB].offset);
+  gemm_ab(B, M, K, bt.residual, Wout.data(), a.dc.data());
 
   // Constraint on the latent.
   std::fill(a.dr.begin(), a.dr.begin() + int64_t(B) * c.latent, T(0));

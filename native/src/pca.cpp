@@ -22,11 +22,10 @@
 
 #include <algorithm>
 #include <cmath>
-#include <limits>
 #include <random>
+#include <stdexcept>
 #include <string>
 #include <utility>
-#include <vector>
 
 namespace gdpnet {
 namespace {
@@ -44,12 +43,15 @@ constexpr int64_t kColumnBlock = 1024;
 
 // Task sizes of the streamed float GEMMs of the randomized path. Each task is one
 // single-threaded Eigen GEMM writing its own part of the output, scheduled
-// dynamically: this runs at ~75-90% of the two-core peak here, also when another
-// process takes a core away, where Eigen's own barrier-synchronised parallel GEMM
-// loses half or more, and the result does not depend on the scheduling.
-constexpr int64_t kSlabRows = 512;   ///< rows of X per task of Y = X W
-constexpr int64_t kBlockCols = 1024; ///< columns of X per task of Z = X^T Q
-constexpr int64_t kDepthRows = 512;  ///< rows per GEMM inside a task of Z = X^T Q
+// dynamically. On the 2-core development machine this beat Eigen's own parallel GEMM
+// (about 145-175 against 60-140 GFLOP/s for the two products), and kept one full
+// core's speed when another process took the other core, where Eigen's
+// barrier-synchronised GEMM fell to 10-35 GFLOP/s. Outputs are disjoint, so the
+// result does not depend on the scheduling.
+constexpr int64_t kSlabRows = 512;    ///< most rows of X per task of Y = X W
+constexpr int64_t kMinSlabRows = 64;  ///< fewest rows of X per task of Y = X W
+constexpr int64_t kBlockCols = 1024;  ///< columns of X per task of Z = X^T Q
+constexpr int64_t kDepthRows = 512;   ///< rows per GEMM inside a task of Z = X^T Q
 
 /// Sets the OpenMP thread count for the lifetime of the object (when `threads` > 0)
 /// and restores the previous maximum afterwards, also when an exception escapes.
@@ -93,9 +95,13 @@ class ChunkStream {
         cancel_(cancel),
         buffer_(chunk_, dim) {}
 
+  /// Number of data rows.
   int64_t rows() const { return rows_; }
+  /// Number of columns of a row.
   int64_t dim() const { return dim_; }
+  /// Rows per chunk (the last chunk may have fewer).
   int64_t chunk_rows() const { return chunk_; }
+  /// Number of chunks covering the rows.
   int64_t num_chunks() const { return (rows_ + chunk_ - 1) / chunk_; }
 
   /// Fetches chunk `index` into the internal buffer (after checking for cancellation)
@@ -118,7 +124,8 @@ class ChunkStream {
   /// Throws InvalidArgument naming the first row of `block` (starting at data row
   /// `begin`) that holds a non-finite value; if there is none, the data were finite
   /// but a float32 product overflowed, which is reported as well.
-  [[noreturn]] void throw_nonfinite(int64_t begin, const Eigen::Ref<const MatR<float>>& block) const {
+  [[noreturn]] void throw_nonfinite(int64_t begin,
+                                    const Eigen::Ref<const MatR<float>>& block) const {
     for (int64_t i = 0; i < block.rows(); ++i) {
       for (int64_t j = 0; j < block.cols(); ++j) {
         if (!std::isfinite(block(i, j))) {
@@ -156,7 +163,7 @@ void add_column_sums(const float* x, int64_t n, int64_t dim, double* acc) {
   }
 }
 
-/// Column-streamed pass computing the column means of the data (double) and checking
+/// One streamed pass computing the column means of the data (double) and checking
 /// that every value is finite. Returns the mean, or zeros when `center` is false (the
 /// data are still checked).
 VecX<double> column_mean(ChunkStream& stream, bool center) {
@@ -272,7 +279,7 @@ PcaResult exact_by_covariance(ChunkStream& stream, int k, const PcaConfig& confi
   }
   // SelfAdjointEigenSolver reads the lower triangle only.
   Eigen::SelfAdjointEigenSolver<MatD> eig(gram);
-  if (eig.info() != Eigen::Success) throw InvalidArgument("PCA: eigen-decomposition failed");
+  if (eig.info() != Eigen::Success) throw std::runtime_error("PCA: eigen-decomposition failed");
   MatR<double> cand(k, dim);
   VecX<double> sv(k);
   for (int i = 0; i < k; ++i) {
@@ -330,12 +337,11 @@ PcaResult exact_by_gram(ChunkStream& stream, int k, const PcaConfig& config) {
   }
 
   Eigen::SelfAdjointEigenSolver<MatD> eig(gram);
-  if (eig.info() != Eigen::Success) throw InvalidArgument("PCA: eigen-decomposition failed");
+  if (eig.info() != Eigen::Success) throw std::runtime_error("PCA: eigen-decomposition failed");
   const double lmax = std::max(eig.eigenvalues()(n - 1), 0.0);
   const double ltol = kRelativeRankTol * kRelativeRankTol * lmax;
   int found = 0;  // eigenpairs with a usable singular value, in decreasing order
-  while (found < std::min<int64_t>(k, n) && lmax > 0.0 &&
-         eig.eigenvalues()(n - 1 - found) > ltol) {
+  while (found < std::min<int64_t>(k, n) && lmax > 0.0 && eig.eigenvalues()(n - 1 - found) > ltol) {
     ++found;
   }
 
@@ -350,8 +356,7 @@ PcaResult exact_by_gram(ChunkStream& stream, int k, const PcaConfig& config) {
     stream.for_each([&](int64_t begin, const auto& block) {
       const int64_t rows_here = block.rows();
       for_centred_column_blocks(block, mean, [&](int64_t j0, const MatD& d) {
-        cand.middleCols(j0, d.cols()).noalias() +=
-            u.middleRows(begin, rows_here).transpose() * d;
+        cand.middleCols(j0, d.cols()).noalias() += u.middleRows(begin, rows_here).transpose() * d;
       });
     });
   }
@@ -362,11 +367,19 @@ PcaResult exact_by_gram(ChunkStream& stream, int k, const PcaConfig& config) {
 /// one task per slab of rows (disjoint outputs).
 void chunk_times(const MapR<float>& x, const MatF& w, MatR<float>& out) {
   const int64_t n = x.rows();
-  const int64_t slabs = (n + kSlabRows - 1) / kSlabRows;
+#ifdef _OPENMP
+  const int64_t threads = omp_get_max_threads();
+#else
+  const int64_t threads = 1;
+#endif
+  // At least two slabs per thread (small chunks), at most kSlabRows rows per slab.
+  const int64_t per_thread = (n + 2 * threads - 1) / (2 * threads);
+  const int64_t slab = std::max(kMinSlabRows, std::min(kSlabRows, per_thread));
+  const int64_t slabs = (n + slab - 1) / slab;
 #pragma omp parallel for schedule(dynamic) if (slabs > 1)
   for (int64_t s = 0; s < slabs; ++s) {
-    const int64_t r0 = s * kSlabRows;
-    const int64_t r = std::min(kSlabRows, n - r0);
+    const int64_t r0 = s * slab;
+    const int64_t r = std::min(slab, n - r0);
     out.middleRows(r0, r).noalias() = x.middleRows(r0, r) * w;
   }
 }

@@ -1,7 +1,9 @@
 #include "gdpnet/trainer.h"
 
 #include "gdpnet/layers/recon_loss.h"
+#include "gdpnet/parallel.h"
 #include "gdpnet/safetensors.h"
+#include "param_io.h"
 
 #include <nlohmann/json.hpp>
 #include <omp.h>
@@ -298,9 +300,8 @@ EpochStats Trainer::evaluate(const TrainData& d) const {
     net_.forward_coeffs(params_.data(), norm_, B, feat.data(), style.data(), act);
     MapR<float> E(res.data(), B, m);
     E.rowwise() += CMapV<float>(params_.data() + net_.layout()[ParamLayout::kOutB].offset, m).transpose();
-    E.noalias() += CMapR<float>(act.c.data(), B, c.num_coeffs) *
-                   CMapR<float>(params_.data() + net_.layout()[ParamLayout::kOutW].offset, m,
-                                c.num_coeffs).transpose();
+    gemm_abt_add<float>(B, m, c.num_coeffs, act.c.data(),
+                        params_.data() + net_.layout()[ParamLayout::kOutW].offset, res.data());
     const layers::ReconLoss rl =
         layers::recon_loss_forward_backward(p, m, c.num_vertices, 1.0, 1.0, res.data());
     pos += rl.position * p;
@@ -414,19 +415,10 @@ void Trainer::save_checkpoint(const std::string& path) const {
                              {"sums", {sums_[0], sums_[1], sums_[2], sums_[3]}},
                              {"epoch_seconds", epoch_seconds_}, {"history", hist}}
                             .dump();
-  for (int i : net_.layout().present()) {
-    const ParamInfo& p = net_.layout()[i];
-    for (const auto& [prefix, buf] : {std::pair<const char*, const AVec<float>*>{"param.", &params_},
-                                      {"adam_m.", &adam_m_}, {"adam_v.", &adam_v_}}) {
-      st::Tensor t;
-      t.shape = p.shape;
-      t.data.assign(buf->begin() + p.offset, buf->begin() + p.offset + p.size);
-      f.tensors[std::string(prefix) + p.name] = std::move(t);
-    }
-  }
-  const int64_t d = net_.config().feature_dim;
-  f.tensors["norm.mean"] = st::Tensor{{d}, norm_.mean};
-  f.tensors["norm.std"] = st::Tensor{{d}, norm_.std};
+  detail::put_params(f, net_.layout(), "param.", params_.data());
+  detail::put_params(f, net_.layout(), "adam_m.", adam_m_.data());
+  detail::put_params(f, net_.layout(), "adam_v.", adam_v_.data());
+  detail::put_norm(f, norm_);
   st::write_file(path, f);
 }
 
@@ -461,24 +453,10 @@ std::unique_ptr<Trainer> Trainer::resume(const std::string& path, int epochs_ove
     throw FormatError(path + ": " + e.what());
   }
   const ParamLayout& layout = t->net_.layout();
-  for (int i : layout.present()) {
-    const ParamInfo& p = layout[i];
-    for (const auto& [prefix, buf] : {std::pair<const char*, AVec<float>*>{"param.", &t->params_},
-                                      {"adam_m.", &t->adam_m_}, {"adam_v.", &t->adam_v_}}) {
-      const std::string name = std::string(prefix) + p.name;
-      auto it = f.tensors.find(name);
-      if (it == f.tensors.end()) throw FormatError(path + ": tensor '" + name + "' is missing");
-      if (it->second.shape != p.shape)
-        throw FormatError(path + ": tensor '" + name + "' has the wrong shape for the config");
-      std::copy(it->second.data.begin(), it->second.data.end(), buf->begin() + p.offset);
-    }
-  }
-  for (const char* key : {"norm.mean", "norm.std"}) {
-    auto it = f.tensors.find(key);
-    if (it == f.tensors.end() || it->second.shape != std::vector<int64_t>{mc.feature_dim})
-      throw FormatError(path + ": tensor '" + key + "' is missing or has the wrong shape");
-    (std::string(key) == "norm.mean" ? t->norm_.mean : t->norm_.std) = it->second.data;
-  }
+  detail::take_params(f, layout, "param.", t->params_.data(), path);
+  detail::take_params(f, layout, "adam_m.", t->adam_m_.data(), path);
+  detail::take_params(f, layout, "adam_v.", t->adam_v_.data(), path);
+  t->norm_ = detail::take_norm(f, mc.feature_dim, path);
   try {
     t->epoch_ = state.at("epoch").get<int>();
     t->step_in_epoch_ = state.at("step_in_epoch").get<int64_t>();

@@ -1,0 +1,27 @@
+// Internal: moving parameter tensors and the feature normalisation between a flat
+// buffer and a safetensors file. Shared by model files and training checkpoints.
+#pragma once
+
+#include "gdpnet/network.h"
+#include "gdpnet/safetensors.h"
+
+#include <string>
+
+namespace gdpnet::detail {
+
+/// "[a, b, c]"
+std::string shape_str(const std::vector<int64_t>& shape);
+
+/// Adds tensor `prefix + name` for every present parameter of `layout`, read from `buf`.
+void put_params(st::File& f, const ParamLayout& layout, const std::string& prefix, const float* buf);
+
+/// Copies tensor `prefix + name` of every present parameter into `buf`; FormatError
+/// (message starting with `what`) when one is missing or has another shape.
+void take_params(const st::File& f, const ParamLayout& layout, const std::string& prefix,
+                 float* buf, const std::string& what);
+
+/// Tensors "norm.mean" and "norm.std", shape (D).
+void put_norm(st::File& f, const FeatureNorm& norm);
+FeatureNorm take_norm(const st::File& f, int feature_dim, const std::string& what);
+
+}  // namespace gdpnet::detail
