@@ -71,6 +71,7 @@ def _child_infer(args) -> list[dict]:
         t0 = time.perf_counter()
         model.predict_coefficients(feats, threads=args.threads)
         coeff_times.append(time.perf_counter() - t0)
+    peak_600 = _peak_mib()
     # Ten minutes of audio at 60 fps through the coefficients path (what the basis bake
     # uses): no per-frame vertex buffer is formed, so memory stays small.
     long_feats = np.random.default_rng(3).normal(0, 1, (36000, 16, 29)).astype(np.float32)
@@ -85,7 +86,10 @@ def _child_infer(args) -> list[dict]:
          "frames": frames, "vertices": n},
         {"name": "infer_coeffs_frames_per_s", "value": round(frames / float(np.median(coeff_times)), 1),
          "unit": "frames/s", "frames": frames},
-        {"name": "infer_peak_mib", "value": round(_peak_mib(), 1), "unit": "MiB"},
+        {"name": "infer_peak_mib", "value": round(peak_600, 1), "unit": "MiB",
+         "note": "process peak after the 600-frame benchmark"},
+        {"name": "infer_coeffs_36000_peak_mib", "value": round(_peak_mib(), 1), "unit": "MiB",
+         "note": "process peak after also predicting 36,000 frames of coefficients"},
     ]
 
 

@@ -152,8 +152,10 @@ void Model::run_chunks(int64_t frames, const float* features, const float* style
       throw InvalidArgument("features contain a non-finite value (NaN or Inf) at frame " +
                             std::to_string(i / per_frame));
   const int threads = std::max(1, opt.threads > 0 ? opt.threads : omp_get_max_threads());
-  const int64_t chunk =
-      std::clamp<int64_t>((frames + threads - 1) / threads, 1, opt.chunk_frames);
+  // About four chunks per thread (at least 32 frames each), handed out dynamically, so a
+  // thread that loses its core to another process delays only a small share.
+  const int64_t chunk = std::clamp<int64_t>((frames + 4 * threads - 1) / (4 * threads),
+                                            std::min<int64_t>(32, opt.chunk_frames), opt.chunk_frames);
   const int64_t nchunks = (frames + chunk - 1) / chunk;
   std::atomic<int64_t> done{0};
   std::atomic<bool> stop{false};

@@ -30,15 +30,17 @@ struct Split {
   int64_t end(int p) const { return begin(p + 1); }
 };
 
+// Four blocks per thread, handed out dynamically: when another process takes a core, the
+// threads still running pick up the blocks of the one that is waiting for the CPU.
 int parts_for(int64_t work, int64_t n) {
-  if (work < kParallelWork) return 1;
-  return int(std::max<int64_t>(1, std::min<int64_t>(team_size(), (n + 15) / 16)));
+  if (work < kParallelWork || team_size() == 1) return 1;
+  return int(std::max<int64_t>(1, std::min<int64_t>(4 * team_size(), (n + 255) / 256)));
 }
 
 // Runs f(part, c0, c1) for every non-empty block of the split, one block per thread.
 template <typename F>
 void for_blocks(const Split& s, F&& f) {
-#pragma omp parallel for num_threads(s.parts) schedule(static, 1) if (s.parts > 1)
+#pragma omp parallel for num_threads(std::min(s.parts, team_size())) schedule(dynamic, 1) if (s.parts > 1)
   for (int p = 0; p < s.parts; ++p)
     if (s.end(p) > s.begin(p)) f(p, s.begin(p), s.end(p));
 }

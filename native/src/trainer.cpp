@@ -49,7 +49,7 @@ uint64_t splitmix64(uint64_t x) {
 template <typename F>
 int64_t first_bad(int64_t n, F bad) {
   int64_t first = n;
-#pragma omp parallel for reduction(min : first) schedule(static) if (n > 4096)
+#pragma omp parallel for reduction(min : first) schedule(dynamic, 1024) if (n > 4096)
   for (int64_t i = 0; i < n; ++i)
     if (bad(i) && i < first) first = i;
   return first == n ? -1 : first;
@@ -178,7 +178,7 @@ void Trainer::initialize(const TrainData& train, const PcaConfig& pca_cfg, const
   // Output layer: first K principal components of the displacements y - template.
   const int64_t m = 3 * int64_t(c.num_vertices);
   const RowSource rows = [&](int64_t begin, int64_t n, float* out) {
-#pragma omp parallel for schedule(static) if (n * m > 65536)
+#pragma omp parallel for schedule(dynamic, 16) if (n * m > 65536)
     for (int64_t r = 0; r < n; ++r) {
       const int64_t f = begin + r;
       const float* y = train.vertices + f * m;
@@ -213,12 +213,16 @@ void Trainer::adam_update() {
   const float c2 = float(1.0 / (1.0 - std::pow(double(b2), t)));
   const float lr = tc_.learning_rate;
   float *p = params_.data(), *g = grads_.data(), *mm = adam_m_.data(), *vv = adam_v_.data();
-#pragma omp parallel for schedule(static) if (n > 65536)
-  for (int64_t i = 0; i < n; ++i) {
-    mm[i] = b1 * mm[i] + (1.f - b1) * g[i];
-    vv[i] = b2 * vv[i] + (1.f - b2) * g[i] * g[i];
-    p[i] -= lr * (mm[i] * c1) / (std::sqrt(vv[i] * c2) + eps);
-  }
+  // Blocks of 16K elements handed out dynamically (robust to a core taken by another process).
+  constexpr int64_t kBlock = 16384;
+  const int64_t blocks = (n + kBlock - 1) / kBlock;
+#pragma omp parallel for schedule(dynamic, 1) if (blocks > 4)
+  for (int64_t b = 0; b < blocks; ++b)
+    for (int64_t i = b * kBlock; i < std::min(n, (b + 1) * kBlock); ++i) {
+      mm[i] = b1 * mm[i] + (1.f - b1) * g[i];
+      vv[i] = b2 * vv[i] + (1.f - b2) * g[i] * g[i];
+      p[i] -= lr * (mm[i] * c1) / (std::sqrt(vv[i] * c2) + eps);
+    }
 }
 
 LossTerms Trainer::step(const TrainData& d, const int64_t* current, int P) {
@@ -240,7 +244,7 @@ LossTerms Trainer::step(const TrainData& d, const int64_t* current, int P) {
     frame[size_t(p)] = start ? cur : cur - 1;  // a sequence's first frame pairs with itself
     frame[size_t(P + p)] = cur;
   }
-#pragma omp parallel for schedule(static) if (int64_t(B) * m > 65536)
+#pragma omp parallel for schedule(dynamic, 4) if (int64_t(B) * m > 65536)
   for (int r = 0; r < B; ++r) {
     const int64_t f = frame[size_t(r)];
     std::memcpy(s.features.data() + r * fw, d.features + f * fw, sizeof(float) * size_t(fw));

@@ -13,7 +13,7 @@ ReconLoss recon_loss_forward_backward(int pairs, int64_t m, int num_vertices, do
   // Partial sums per pair, added in a fixed order afterwards: the result does not
   // depend on how OpenMP splits the pairs.
   std::vector<double> pos(pairs), vel(pairs);
-#pragma omp parallel for schedule(static) if (int64_t(pairs) * m > 65536)
+#pragma omp parallel for schedule(dynamic, 4) if (int64_t(pairs) * m > 65536)
   for (int p = 0; p < pairs; ++p) {
     T* ep = e + int64_t(p) * m;            // previous frame (P, M)
     T* ec = e + int64_t(pairs + p) * m;    // current frame
