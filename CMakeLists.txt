@@ -26,6 +26,10 @@ find_package(Eigen3 3.3 REQUIRED CONFIG)
 find_package(OpenMesh REQUIRED CONFIG)
 find_package(nlohmann_json 3 REQUIRED CONFIG)
 find_package(OpenMP REQUIRED)
+# Audio: libsndfile decodes WAV/FLAC/OGG, libsoxr resamples (pkg-config, as Debian ships them).
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(SNDFILE REQUIRED IMPORTED_TARGET sndfile)
+pkg_check_modules(SOXR REQUIRED IMPORTED_TARGET soxr)
 
 set(GDPNET_WARNINGS -Wall -Wextra -Wpedantic -Wno-unused-parameter)
 # GCC 12 reports false "may be used uninitialized" inside its own AVX-512 intrinsics

@@ -3,18 +3,18 @@
 //
 // 82,000 rows x 15,069 columns (4.9 GB as float32) of synthetic low-rank-plus-noise
 // data, generated chunk by chunk inside the RowSource (the matrix is never stored):
-//   row r = sum_t c_t(r) b_t + sigma * noise(r, .),
-// with 16 orthonormal planted directions b_t. To keep the source cheap (about the
-// cost of a memory-bound displacement source), row r is a_r * P[p(r)] + noise: P holds
-// 256 prototype rows sum_t c_t b_t with coefficients of decaying scale, a_r and p(r)
-// come from a counter-based hash, and the noise is the window [o(r), o(r) + dim) of
-// one fixed table of 2^22 uniform values (o(r) a hash too; uncorrelated across rows).
-// Any chunk can be regenerated identically.
+// row r = a_r * P[p(r)] + noise_r. P holds 256 prototype rows sum_t c_t b_t over 16
+// orthonormal planted directions b_t, with coefficients of decaying scale, so the
+// signal has rank 16; a_r (unit variance) and p(r) come from a counter-based hash;
+// noise_r is the window [o(r), o(r) + dim) of one fixed table of 2^22 uniform values
+// (o(r) a hash too; uncorrelated across rows). This keeps the source about as cheap as
+// a memory-bound displacement source (one pass costs ~0.4 s here), and any chunk can be
+// regenerated identically.
 //
-// Build (from the repository root), then run /tmp/bench_pca:
-//   g++ -std=c++17 -O3 -DNDEBUG -march=native -fopenmp -Inative/include
-//       -isystem /usr/include/eigen3 native/src/pca.cpp cpp_tests/bench_pca_main.cpp
-//       -o /tmp/bench_pca
+// Build: the CMake target gdpnet_bench_pca, or from the repository root
+//   g++ -std=c++17 -O3 -DNDEBUG -DEIGEN_DONT_PARALLELIZE -march=native -fopenmp
+//       -Inative/include -isystem /usr/include/eigen3 native/src/pca.cpp
+//       cpp_tests/bench_pca_main.cpp -o /tmp/bench_pca
 // Usage: bench_pca [power_iterations=2] [chunk_rows=2048] [threads=0]
 // Prints on stdout one JSON line per metric:
 //   {"name":"pca_init_s","value":...,"unit":"s"}  wall time of pca_top_components

@@ -47,11 +47,17 @@ constexpr int64_t kColumnBlock = 1024;
 // (about 145-175 against 60-140 GFLOP/s for the two products), and kept one full
 // core's speed when another process took the other core, where Eigen's
 // barrier-synchronised GEMM fell to 10-35 GFLOP/s. Outputs are disjoint, so the
-// result does not depend on the scheduling.
-constexpr int64_t kSlabRows = 512;    ///< most rows of X per task of Y = X W
-constexpr int64_t kMinSlabRows = 64;  ///< fewest rows of X per task of Y = X W
-constexpr int64_t kBlockCols = 1024;  ///< columns of X per task of Z = X^T Q
-constexpr int64_t kDepthRows = 512;   ///< rows per GEMM inside a task of Z = X^T Q
+// result does not depend on the scheduling. (The project builds Eigen with
+// EIGEN_DONT_PARALLELIZE; the remaining Eigen calls, QR and small products, are serial.)
+constexpr int64_t kSlabRows = 512;      ///< most rows of X per task of Y = X W
+constexpr int64_t kMinSlabRows = 64;    ///< fewest rows of X per task of Y = X W
+constexpr int64_t kBlockCols = 1024;    ///< most columns of X per task of Z = X^T Q
+constexpr int64_t kMinBlockCols = 128;  ///< fewest columns of X per task of Z = X^T Q
+constexpr int64_t kDepthRows = 512;     ///< rows per GEMM inside a task of Z = X^T Q
+/// Below this many multiply-adds (or additions) per call a kernel runs on the calling
+/// thread alone: waking a spinning OpenMP team costs more than it saves, a lot more
+/// when the machine is busy.
+constexpr int64_t kMinParallelWork = int64_t{1} << 22;
 
 /// Sets the OpenMP thread count for the lifetime of the object (when `threads` > 0)
 /// and restores the previous maximum afterwards, also when an exception escapes.
@@ -152,7 +158,7 @@ class ChunkStream {
 void add_column_sums(const float* x, int64_t n, int64_t dim, double* acc) {
   const int64_t block = 512;
   const int64_t nblocks = (dim + block - 1) / block;
-#pragma omp parallel for schedule(dynamic) if (n * dim > (int64_t{1} << 18))
+#pragma omp parallel for schedule(dynamic) if (nblocks > 1 && n * dim >= kMinParallelWork)
   for (int64_t b = 0; b < nblocks; ++b) {
     const int64_t j0 = b * block;
     const int64_t j1 = std::min(dim, j0 + block);
@@ -363,20 +369,25 @@ PcaResult exact_by_gram(ChunkStream& stream, int k, const PcaConfig& config) {
   return assemble(cand, sv, k, config.seed, mean, false);
 }
 
+/// Threads of the next parallel region of the calling thread (1 without OpenMP).
+int64_t team_threads() {
+#ifdef _OPENMP
+  return omp_get_max_threads();
+#else
+  return 1;
+#endif
+}
+
 /// out.topRows(n) = x * w for the (n x dim) chunk `x` and the (dim x l) panel `w`;
 /// one task per slab of rows (disjoint outputs).
 void chunk_times(const MapR<float>& x, const MatF& w, MatR<float>& out) {
   const int64_t n = x.rows();
-#ifdef _OPENMP
-  const int64_t threads = omp_get_max_threads();
-#else
-  const int64_t threads = 1;
-#endif
   // At least two slabs per thread (small chunks), at most kSlabRows rows per slab.
-  const int64_t per_thread = (n + 2 * threads - 1) / (2 * threads);
+  const int64_t per_thread = (n + 2 * team_threads() - 1) / (2 * team_threads());
   const int64_t slab = std::max(kMinSlabRows, std::min(kSlabRows, per_thread));
   const int64_t slabs = (n + slab - 1) / slab;
-#pragma omp parallel for schedule(dynamic) if (slabs > 1)
+  const bool parallel = slabs > 1 && n * x.cols() * w.cols() >= kMinParallelWork;
+#pragma omp parallel for schedule(dynamic) if (parallel)
   for (int64_t s = 0; s < slabs; ++s) {
     const int64_t r0 = s * slab;
     const int64_t r = std::min(slab, n - r0);
@@ -390,12 +401,16 @@ void chunk_times(const MapR<float>& x, const MatF& w, MatR<float>& out) {
 /// partial product is not finite.
 bool chunk_transpose_times(const MapR<float>& x, const Eigen::Ref<const MatF>& q, MatD& z) {
   const int64_t n = x.rows(), dim = x.cols(), l = q.cols();
-  const int64_t blocks = (dim + kBlockCols - 1) / kBlockCols;
+  // At least two blocks per thread (narrow data), at most kBlockCols columns per block.
+  const int64_t per_thread = (dim + 2 * team_threads() - 1) / (2 * team_threads());
+  const int64_t width = std::max(kMinBlockCols, std::min(kBlockCols, per_thread));
+  const int64_t blocks = (dim + width - 1) / width;
   int bad = 0;
-#pragma omp parallel for schedule(dynamic) reduction(| : bad) if (blocks > 1)
+  const bool parallel = blocks > 1 && n * dim * l >= kMinParallelWork;
+#pragma omp parallel for schedule(dynamic) reduction(| : bad) if (parallel)
   for (int64_t b = 0; b < blocks; ++b) {
-    const int64_t c0 = b * kBlockCols;
-    const int64_t w = std::min(kBlockCols, dim - c0);
+    const int64_t c0 = b * width;
+    const int64_t w = std::min(width, dim - c0);
     MatF part = MatF::Zero(w, l);
     for (int64_t r0 = 0; r0 < n; r0 += kDepthRows) {
       const int64_t r = std::min(kDepthRows, n - r0);

@@ -24,7 +24,7 @@ struct PcaConfig {
   uint64_t seed = 0;          ///< seed of the random test matrix
   /// Exact path (eigen-decomposition of the smaller Gram matrix, in double) when
   /// min(rows, dim) <= this; randomized subspace iteration otherwise.
-  int64_t exact_max_dim = 2048;
+  int64_t exact_max_dim = 512;
   bool force_randomized = false;  ///< take the randomized path whatever the size (tests)
   int threads = 0;                ///< 0 = OpenMP default
 };
