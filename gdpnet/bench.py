@@ -126,14 +126,51 @@ def _child_train(args) -> list[dict]:
     ]
 
 
+def _child_vocaset_epoch(args) -> list[dict]:
+    """One real epoch over a VOCASET-sized training set (82,000 frames x 5,023 vertices,
+    4.9 GB of float32 vertices held in memory), PCA initialisation included."""
+    n, frames = args.vertices, 82000
+    rng = np.random.default_rng(4)
+    template = rng.normal(0, 0.1, (1, n, 3)).astype(np.float32)
+    vertices = np.empty((frames, n, 3), np.float32)
+    motion = rng.normal(0, 1e-3, (64, n, 3)).astype(np.float32)  # 64 motion shapes, cycled
+    for f0 in range(0, frames, 64):
+        f1 = min(frames, f0 + 64)
+        np.add(template, motion[: f1 - f0], out=vertices[f0:f1])
+    starts = np.zeros(frames, np.uint8)
+    starts[::300] = 1
+    data = {
+        "features": rng.normal(0, 1, (frames, 16, 29)).astype(np.float32),
+        "vertices": vertices, "templates": template,
+        "template_index": np.zeros(frames, np.int32),
+        "identity": (np.arange(frames) // 300 % 8).astype(np.int32),
+        "sequence_start": starts,
+        "rhat": rng.normal(0, 1, (frames, 64)).astype(np.float32),
+    }
+    t0 = time.perf_counter()
+    trainer = _trainer(data, n, args.threads)
+    init_s = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    trainer.run(data)
+    epoch_s = time.perf_counter() - t0
+    return [
+        {"name": "train_vocaset_init_s", "value": round(init_s, 2), "unit": "s", "frames": frames},
+        {"name": "train_vocaset_epoch_s", "value": round(epoch_s, 2), "unit": "s",
+         "steps": trainer.steps_per_epoch(frames)},
+        {"name": "train_vocaset_peak_mib", "value": round(_peak_mib(), 1), "unit": "MiB",
+         "data_mib": round(sum(a.nbytes for a in data.values()) / 2**20, 1)},
+    ]
+
+
 def main(args) -> int:
     if args.only:
-        rows = _child_infer(args) if args.only == "infer" else _child_train(args)
+        child = {"infer": _child_infer, "train": _child_train, "vocaset": _child_vocaset_epoch}
+        rows = child[args.only](args)
         for r in rows:
             print(json.dumps(r))
         return 0
     rows = []
-    for part in ("infer", "train"):
+    for part in ("infer", "train") + (("vocaset",) if args.vocaset_epoch else ()):
         cmd = [sys.executable, "-m", "gdpnet", "bench", "--only", part, "--repeats", str(args.repeats),
                "--frames", str(args.frames), "--vertices", str(args.vertices),
                "--threads", str(args.threads)]

@@ -45,7 +45,9 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--frames", type=int, default=600, help="frames per inference call")
     b.add_argument("--vertices", type=int, default=5023, help="mesh size N")
     b.add_argument("--threads", type=int, default=0, help="threads (0 = all cores)")
-    b.add_argument("--only", choices=["infer", "train"], help=argparse.SUPPRESS)
+    b.add_argument("--vocaset-epoch", action="store_true",
+                   help="also time one real epoch on a VOCASET-sized set (needs about 6 GB RAM, ~1 min)")
+    b.add_argument("--only", choices=["infer", "train", "vocaset"], help=argparse.SUPPRESS)
     b.set_defaults(func=_cmd_bench)
 
     i = sub.add_parser("info", help="print a model file's configuration and metadata")
