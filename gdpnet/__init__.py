@@ -22,6 +22,9 @@ try:
         max_threads,
         parse_constraint,
         pca,
+        read_mesh,
+        write_mesh,
+        write_obj_sequence,
     )
 except ImportError as exc:  # pragma: no cover - only without a build
     raise ImportError(
@@ -34,5 +37,5 @@ from .training import make_configs, train  # noqa: E402,F401
 __all__ = [
     "MODEL_FORMAT_VERSION", "Cancelled", "Constraint", "FormatError", "Model", "ModelConfig",
     "TrainConfig", "Trainer", "__version__", "apply_variant", "make_configs", "max_threads",
-    "parse_constraint", "pca", "train",
+    "parse_constraint", "pca", "read_mesh", "train", "write_mesh", "write_obj_sequence",
 ]

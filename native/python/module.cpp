@@ -3,6 +3,7 @@
 // release the GIL; Python callables serve as progress and cancel callbacks; C++ errors
 // arrive as ValueError (bad arguments), gdpnet.FormatError (a ValueError: bad files),
 // gdpnet.Cancelled (a RuntimeError) or RuntimeError with their message.
+#include "gdpnet/mesh.h"
 #include "gdpnet/model.h"
 #include "gdpnet/pca.h"
 #include "gdpnet/trainer.h"
@@ -449,5 +450,48 @@ PYBIND11_MODULE(_native, m) {
       py::arg("data"), py::arg("components") = 50, py::arg("power_iterations") = 2,
       py::arg("force_randomized") = false, py::arg("seed") = 0,
       "Top principal components of the rows of a 2-D array (bounded-memory algorithm).");
+  m.def("read_mesh",
+      [](const std::string& path) {
+        mesh::Mesh mh;
+        {
+          py::gil_scoped_release nogil;
+          mh = mesh::read_mesh(path);
+        }
+        py::array_t<float> v({py::ssize_t(mh.V.rows()), py::ssize_t(3)});
+        std::copy(mh.V.data(), mh.V.data() + mh.V.size(), v.mutable_data());
+        py::array_t<int32_t> f({py::ssize_t(mh.F.rows()), py::ssize_t(3)});
+        std::copy(mh.F.data(), mh.F.data() + mh.F.size(), f.mutable_data());
+        return py::make_tuple(v, f);
+      },
+      py::arg("path"), "Reads a PLY or OBJ mesh keeping the file's vertex order -> (V (N,3) float32, F (M,3) int32).");
+  m.def("write_mesh",
+      [](const std::string& path, const py::object& vertices, const py::object& faces) {
+        CArray<float> v = CArray<float>::ensure(vertices);
+        CArray<int32_t> f = CArray<int32_t>::ensure(faces);
+        if (!v || !f) throw InvalidArgument("vertices and faces must be numeric arrays");
+        expect_shape(v, "vertices", {-1, 3});
+        expect_shape(f, "faces", {-1, 3});
+        mesh::Mesh mh;
+        mh.V = CMapR<float>(v.data(), v.shape(0), 3);
+        mh.F = Eigen::Map<const MatR<int32_t>>(f.data(), f.shape(0), 3);
+        py::gil_scoped_release nogil;
+        mesh::write_mesh(path, mh);
+      },
+      py::arg("path"), py::arg("vertices"), py::arg("faces"), "Writes .ply (binary) or .obj by extension.");
+  m.def("write_obj_sequence",
+      [](const std::string& dir, const std::string& prefix, const py::object& frames, const py::object& faces) {
+        CArray<float> a = CArray<float>::ensure(frames);
+        CArray<int32_t> f = CArray<int32_t>::ensure(faces);
+        if (!a || !f) throw InvalidArgument("frames and faces must be numeric arrays");
+        expect_shape(a, "frames", {-1, -1, 3});
+        expect_shape(f, "faces", {-1, 3});
+        mesh::Mesh topo;
+        topo.V = MatR<float>::Zero(a.shape(1), 3);
+        topo.F = Eigen::Map<const MatR<int32_t>>(f.data(), f.shape(0), 3);
+        py::gil_scoped_release nogil;
+        return mesh::write_obj_sequence(dir, prefix, a.data(), a.shape(0), topo);
+      },
+      py::arg("dir"), py::arg("prefix"), py::arg("frames"), py::arg("faces"),
+      "Writes frames (F,N,3) as prefix_000000.obj ... in dir; returns the paths.");
   m.def("max_threads", [] { return omp_get_max_threads(); }, "OpenMP threads used by default.");
 }

@@ -1,0 +1,483 @@
+"""VOCASET reader and the official split (SPEC section 5).
+
+A VOCASET folder holds::
+
+    data_verts.npy                   (frames, 5023, 3), float64 metres, ~15 GB: memory-mapped
+    templates.pkl                    subject -> (5023, 3)
+    raw_audio_fixed.pkl              subject -> sentence -> {'audio': 1-D samples, 'sample_rate'}
+    subj_seq_to_idx.pkl              subject -> sentence -> frame -> row of data_verts
+    processed_audio_deepspeech.pkl   subject -> sentence -> {'audio': (F,16,29), 'sample_rate'}  (optional)
+
+The pickles were written by Python 2 and are read with :func:`safe_load_pickle`, a
+restricted unpickler that only builds dicts, lists, tuples, numbers, strings and NumPy
+arrays. :class:`VocaSet` builds per-split arrays in the layout ``gdpnet.Trainer`` takes.
+
+This module needs only NumPy and the standard library; it does not import the native core.
+"""
+from __future__ import annotations
+
+import io
+import os
+import pickle
+import warnings
+from typing import Callable, Dict, List, Optional, Sequence, Tuple, Union
+
+import numpy as np
+
+from . import deepspeech as _ds
+
+__all__ = [
+    "TRAIN_SUBJECTS", "VAL_SUBJECTS", "TEST_SUBJECTS", "SPLITS", "UnsafePickleError",
+    "VocasetWarning", "safe_load_pickle", "safe_loads_pickle", "sentence_key", "split_sentences",
+    "VocaSet", "load_split", "load_cached_split",
+]
+
+TRAIN_SUBJECTS = (
+    "FaceTalk_170728_03272_TA", "FaceTalk_170904_00128_TA", "FaceTalk_170725_00137_TA",
+    "FaceTalk_170915_00223_TA", "FaceTalk_170811_03274_TA", "FaceTalk_170913_03279_TA",
+    "FaceTalk_170904_03276_TA", "FaceTalk_170912_03278_TA",
+)  # one-hot identity order 0..7
+VAL_SUBJECTS = ("FaceTalk_170811_03275_TA", "FaceTalk_170908_03277_TA")
+TEST_SUBJECTS = ("FaceTalk_170809_00138_TA", "FaceTalk_170731_00024_TA")
+
+SPLITS = {
+    "train": (TRAIN_SUBJECTS, tuple(range(1, 41))),
+    "val": (VAL_SUBJECTS, tuple(range(21, 41))),
+    "test": (TEST_SUBJECTS, tuple(range(21, 41))),
+}
+
+VERTS_FILE = "data_verts.npy"
+TEMPLATES_FILE = "templates.pkl"
+RAW_AUDIO_FILE = "raw_audio_fixed.pkl"
+INDEX_FILE = "subj_seq_to_idx.pkl"
+DEEPSPEECH_FILE = "processed_audio_deepspeech.pkl"
+
+TRAINER_KEYS = ("features", "vertices", "templates", "template_index", "identity", "sequence_start")
+
+
+class UnsafePickleError(ValueError):
+    """A pickle asked for a global outside the allow-list (it was not loaded)."""
+
+
+class VocasetWarning(UserWarning):
+    """A recoverable problem in a VOCASET folder (skipped sentence, trimmed frames)."""
+
+
+# ---------------------------------------------------------------------------------------
+# Restricted unpickler
+
+_NUMPY_GLOBALS = {
+    ("multiarray", "_reconstruct"),
+    ("multiarray", "scalar"),
+    ("numeric", "_frombuffer"),   # protocol-5 pickles of arrays
+}
+_ALLOWED = {("numpy", "ndarray"), ("numpy", "dtype"),
+            # Python 3 pickles at protocol <= 2 spell bytes as _codecs.encode(str, 'latin1')
+            # and b'' as bytes(); both only build byte strings.
+            ("_codecs", "encode"), ("builtins", "bytes")}
+for _core in ("numpy.core", "numpy._core"):
+    for _mod, _name in _NUMPY_GLOBALS:
+        _ALLOWED.add((f"{_core}.{_mod}", _name))
+_ALLOWED = frozenset(_ALLOWED)
+_PY2_MODULES = {"__builtin__": "builtins", "copy_reg": "copyreg"}
+_CODECS_ALLOWED = {"latin1", "latin-1", "iso-8859-1", "iso8859-1", "l1"}
+
+
+def _safe_codecs_encode(obj, encoding="utf-8", errors="strict"):
+    import codecs
+    if not isinstance(obj, str) or str(encoding).lower() not in _CODECS_ALLOWED | {"utf-8", "utf8"}:
+        raise UnsafePickleError(f"refused _codecs.encode with {type(obj).__name__} / {encoding!r}")
+    return codecs.encode(obj, encoding, errors)
+
+
+def _safe_bytes(*args):
+    if args and not (len(args) == 1 and isinstance(args[0], (bytes, bytearray))):
+        raise UnsafePickleError("refused builtins.bytes with arguments other than a byte string")
+    return bytes(*args)
+
+
+class _RestrictedUnpickler(pickle.Unpickler):
+    def __init__(self, file, name: str):
+        super().__init__(file, encoding="latin1", fix_imports=True)
+        self._name = name
+
+    def find_class(self, module, name):
+        mod = _PY2_MODULES.get(module, module)
+        if (mod, name) not in _ALLOWED:
+            raise UnsafePickleError(
+                f"{self._name}: refused to load '{module}.{name}' (pickles may only hold dicts, "
+                "lists, numbers, strings and NumPy arrays)")
+        if (mod, name) == ("_codecs", "encode"):
+            return _safe_codecs_encode
+        if (mod, name) == ("builtins", "bytes"):
+            return _safe_bytes
+        if mod.startswith("numpy._core") and not hasattr(np, "_core"):
+            mod = "numpy.core" + mod[len("numpy._core"):]   # numpy-2 pickle read by numpy 1.x
+        elif mod.startswith("numpy.core") and hasattr(np, "_core"):
+            mod = "numpy._core" + mod[len("numpy.core"):]   # avoid numpy 2's deprecation shim
+        return super().find_class(mod, name)
+
+    def persistent_load(self, pid):
+        raise UnsafePickleError(f"{self._name}: refused a persistent id (pickles may only hold dicts, "
+                                "lists, numbers, strings and NumPy arrays)")
+
+
+def safe_loads_pickle(data: bytes, name: str = "pickle"):
+    """Unpickles ``data`` (latin1 for Python 2 strings) admitting only plain data and NumPy arrays.
+
+    Raises UnsafePickleError (a ValueError) naming the refused global, ValueError for a
+    corrupt pickle."""
+    try:
+        return _RestrictedUnpickler(io.BytesIO(data), name).load()
+    except UnsafePickleError:
+        raise
+    except Exception as exc:
+        raise ValueError(f"{name}: not a readable pickle ({type(exc).__name__}: {exc})") from exc
+
+
+def safe_load_pickle(path):
+    """Reads a pickle file with the restricted unpickler (see :func:`safe_loads_pickle`)."""
+    path = os.fspath(path)
+    name = os.path.basename(path)
+    if not os.path.isfile(path):
+        raise ValueError(f"{path}: no such file")
+    with open(path, "rb") as fh:
+        try:
+            return _RestrictedUnpickler(fh, name).load()
+        except UnsafePickleError:
+            raise
+        except Exception as exc:
+            raise ValueError(f"{name}: not a readable pickle ({type(exc).__name__}: {exc})") from exc
+
+
+# ---------------------------------------------------------------------------------------
+# Split
+
+def sentence_key(number: int) -> str:
+    """VOCASET's sentence key: 1 -> 'sentence01'."""
+    return f"sentence{int(number):02d}"
+
+
+def split_sentences(split: str) -> List[Tuple[str, str]]:
+    """(subject, sentence) pairs of the official split, subjects in the SPEC's order."""
+    if split not in SPLITS:
+        raise ValueError(f"unknown split '{split}' (expected one of {', '.join(SPLITS)})")
+    subjects, numbers = SPLITS[split]
+    return [(s, sentence_key(n)) for s in subjects for n in numbers]
+
+
+def _to_int(key, where):
+    try:
+        return int(key)
+    except (TypeError, ValueError):
+        raise ValueError(f"{where}: frame key {key!r} is not an integer") from None
+
+
+FeaturesFn = Callable[[np.ndarray, int], np.ndarray]
+
+
+class VocaSet:
+    """An opened VOCASET folder.
+
+    ``VocaSet(root)`` checks that the files exist, memory-maps ``data_verts.npy`` and reads
+    the small pickles (templates, index); the audio pickles are read on first use.
+    ``build_split('train')`` returns the dict ``gdpnet.Trainer`` takes.
+    """
+
+    def __init__(self, root):
+        self.root = os.fspath(root)
+        if not os.path.isdir(self.root):
+            raise ValueError(f"{self.root}: not a VOCASET folder (no such directory)")
+        for f in (VERTS_FILE, TEMPLATES_FILE, INDEX_FILE):
+            if not os.path.isfile(self._path(f)):
+                raise ValueError(f"{self.root}: missing VOCASET file {f}")
+        try:
+            self.verts = np.load(self._path(VERTS_FILE), mmap_mode="r", allow_pickle=False)
+        except Exception as exc:
+            raise ValueError(f"{VERTS_FILE}: cannot memory-map ({exc})") from exc
+        if self.verts.ndim != 3 or self.verts.shape[2] != 3 or self.verts.shape[0] == 0:
+            raise ValueError(f"{VERTS_FILE}: shape {tuple(self.verts.shape)}, expected (frames, N, 3)")
+        if not np.issubdtype(self.verts.dtype, np.floating):
+            raise ValueError(f"{VERTS_FILE}: dtype {self.verts.dtype}, expected floating point")
+        self.num_vertices = int(self.verts.shape[1])
+        self.templates = self._load_templates()
+        self.index = self._load_index()
+        self._raw_audio = None
+        self._deepspeech = None
+        self.warnings: List[str] = []
+
+    # -- files --------------------------------------------------------------------------
+    def _path(self, f):
+        return os.path.join(self.root, f)
+
+    def _load_templates(self) -> Dict[str, np.ndarray]:
+        raw = safe_load_pickle(self._path(TEMPLATES_FILE))
+        if not isinstance(raw, dict):
+            raise ValueError(f"{TEMPLATES_FILE}: expected a dict subject -> (N,3), found {type(raw).__name__}")
+        out = {}
+        for subj, t in raw.items():
+            a = np.asarray(t)
+            if a.shape != (self.num_vertices, 3):
+                raise ValueError(f"{TEMPLATES_FILE}: template of '{subj}' has shape {a.shape}, "
+                                 f"expected ({self.num_vertices}, 3) to match {VERTS_FILE}")
+            out[subj] = np.ascontiguousarray(a, dtype=np.float32)
+        return out
+
+    def _load_index(self):
+        raw = safe_load_pickle(self._path(INDEX_FILE))
+        if not isinstance(raw, dict):
+            raise ValueError(f"{INDEX_FILE}: expected a dict subject -> sentence -> frame -> row")
+        return raw
+
+    @property
+    def raw_audio(self) -> dict:
+        if self._raw_audio is None:
+            if not os.path.isfile(self._path(RAW_AUDIO_FILE)):
+                raise ValueError(f"{self.root}: missing VOCASET file {RAW_AUDIO_FILE} "
+                                 "(needed to compute features from audio)")
+            self._raw_audio = safe_load_pickle(self._path(RAW_AUDIO_FILE))
+            if not isinstance(self._raw_audio, dict):
+                raise ValueError(f"{RAW_AUDIO_FILE}: expected a dict subject -> sentence -> audio")
+        return self._raw_audio
+
+    @property
+    def deepspeech(self) -> dict:
+        if self._deepspeech is None:
+            if not os.path.isfile(self._path(DEEPSPEECH_FILE)):
+                raise ValueError(f"{self.root}: missing {DEEPSPEECH_FILE} (pass features_fn to "
+                                 "compute features from raw_audio_fixed.pkl instead)")
+            self._deepspeech = safe_load_pickle(self._path(DEEPSPEECH_FILE))
+            if not isinstance(self._deepspeech, dict):
+                raise ValueError(f"{DEEPSPEECH_FILE}: expected a dict subject -> sentence -> windows")
+        return self._deepspeech
+
+    def _warn(self, msg):
+        self.warnings.append(msg)
+        warnings.warn(msg, VocasetWarning, stacklevel=3)
+
+    # -- per sentence -------------------------------------------------------------------
+    def sentence_rows(self, subject: str, sentence: str) -> np.ndarray:
+        """Rows of data_verts for the sentence's mesh frames, in frame order (int64)."""
+        if subject not in self.index:
+            raise ValueError(f"{INDEX_FILE}: no subject '{subject}'")
+        seqs = self.index[subject]
+        if not isinstance(seqs, dict) or sentence not in seqs:
+            raise ValueError(f"{INDEX_FILE}: subject '{subject}' has no sentence '{sentence}'")
+        frames = seqs[sentence]
+        where = f"{INDEX_FILE}: {subject}/{sentence}"
+        if isinstance(frames, dict):
+            items = sorted((_to_int(k, where), v) for k, v in frames.items())
+            keys = [k for k, _ in items]
+            if len(set(keys)) != len(keys):
+                raise ValueError(f"{where}: duplicate frame numbers")
+            rows = [v for _, v in items]
+        else:  # a list/array of rows in frame order
+            rows = list(np.asarray(frames).reshape(-1))
+        if not rows:
+            raise ValueError(f"{where}: no frames")
+        try:
+            rows = np.asarray([int(r) for r in rows], dtype=np.int64)
+        except (TypeError, ValueError):
+            raise ValueError(f"{where}: rows must be integers") from None
+        bad = (rows < 0) | (rows >= self.verts.shape[0])
+        if bad.any():
+            raise ValueError(f"{where}: row {int(rows[bad][0])} out of range for {VERTS_FILE} with "
+                             f"{self.verts.shape[0]} frames")
+        return rows
+
+    def sentence_vertices(self, subject: str, sentence: str) -> np.ndarray:
+        """The sentence's meshes (frames, N, 3) float32, read from the memory map."""
+        rows = self.sentence_rows(subject, sentence)
+        return self._gather(rows)
+
+    def _gather(self, rows, out=None):
+        # Sorted unique reads keep the access pattern sequential on the memory map.
+        uniq, inv = np.unique(rows, return_inverse=True)
+        block = np.asarray(self.verts[uniq], dtype=np.float32)
+        if not np.isfinite(block).all():
+            raise ValueError(f"{VERTS_FILE}: non-finite vertex values in rows {uniq[0]}..{uniq[-1]}")
+        if out is None:
+            return block[inv]
+        out[...] = block[inv]
+        return out
+
+    def sentence_features(self, subject: str, sentence: str,
+                          features_fn: Optional[FeaturesFn] = None) -> np.ndarray:
+        """(F, 16, D) float32 windows: from ``features_fn(samples, sample_rate)`` on the raw
+        audio, or from processed_audio_deepspeech.pkl when ``features_fn`` is None."""
+        where = f"{subject}/{sentence}"
+        if features_fn is None:
+            ds = self.deepspeech
+            if subject not in ds:
+                raise ValueError(f"{DEEPSPEECH_FILE}: no subject '{subject}'")
+            if sentence not in ds[subject]:
+                raise ValueError(f"{DEEPSPEECH_FILE}: subject '{subject}' has no sentence '{sentence}'")
+            return _ds.load_windows_pkl(None, subject, sentence, data=ds)
+        audio = self.raw_audio
+        if subject not in audio:
+            raise ValueError(f"{RAW_AUDIO_FILE}: no subject '{subject}'")
+        if sentence not in audio[subject]:
+            raise ValueError(f"{RAW_AUDIO_FILE}: subject '{subject}' has no sentence '{sentence}'")
+        entry = audio[subject][sentence]
+        if not isinstance(entry, dict) or "audio" not in entry or "sample_rate" not in entry:
+            raise ValueError(f"{RAW_AUDIO_FILE}: {where}: expected {{'audio', 'sample_rate'}}")
+        samples = np.asarray(entry["audio"])
+        if samples.ndim != 1 or samples.size == 0:
+            raise ValueError(f"{RAW_AUDIO_FILE}: {where}: audio has shape {samples.shape}, "
+                             "expected non-empty 1-D samples")
+        rate = int(entry["sample_rate"])
+        if rate <= 0:
+            raise ValueError(f"{RAW_AUDIO_FILE}: {where}: sample rate {rate}")
+        return _ds.check_windows(features_fn(samples, rate), f"features of {where}", feature_dim=None)
+
+    # -- split --------------------------------------------------------------------------
+    def available(self, split: str) -> List[Tuple[str, str]]:
+        """The split's (subject, sentence) pairs that the index holds. A missing subject is an
+        error; missing sentences (VOCASET lacks a few) are skipped with a warning."""
+        pairs, missing = [], {}
+        for subj, sent in split_sentences(split):
+            if subj not in self.index:
+                raise ValueError(f"{INDEX_FILE}: no subject '{subj}' (needed by the {split} split)")
+            if subj not in self.templates:
+                raise ValueError(f"{TEMPLATES_FILE}: no subject '{subj}' (needed by the {split} split)")
+            if sent not in self.index[subj]:
+                missing.setdefault(subj, []).append(sent[len("sentence"):])
+                continue
+            pairs.append((subj, sent))
+        for subj, nums in missing.items():
+            self._warn(f"{INDEX_FILE}: {subj} lacks sentences {', '.join(nums)} of the {split} "
+                       "split; skipped")
+        return pairs
+
+    def build_split(self, split: str, features_fn: Optional[FeaturesFn] = None, *,
+                    unseen_identity: Union[int, str] = 0, cache_dir=None,
+                    sentences: Optional[Sequence[Tuple[str, str]]] = None,
+                    return_info: bool = False):
+        """Arrays of one split in ``gdpnet.Trainer``'s layout.
+
+        features (F,16,D) float32, vertices (F,N,3) float32, templates (T,N,3) float32 (the
+        split's subjects in order), template_index (F,) int32, identity (F,) int32 (training
+        subjects 0..7 in the SPEC's order; val/test subjects get ``unseen_identity``, an index
+        or a training subject's name), sequence_start (F,) uint8.
+
+        Mesh frame i pairs with window i; when a sentence's counts differ the common prefix is
+        kept and a warning recorded. With ``cache_dir`` the vertices are written batch by
+        batch to ``<cache_dir>/<split>_vertices.npy`` (float32) and returned memory-mapped;
+        the other arrays go to ``<split>_arrays.npz`` (see :func:`load_cached_split`).
+        ``return_info`` also returns {'subjects', 'sequences': [(subject, sentence, start,
+        frames)], 'warnings'}.
+        """
+        if isinstance(unseen_identity, str):
+            if unseen_identity not in TRAIN_SUBJECTS:
+                raise ValueError(f"unseen_identity '{unseen_identity}' is not a training subject")
+            unseen_identity = TRAIN_SUBJECTS.index(unseen_identity)
+        unseen_identity = int(unseen_identity)
+        if not 0 <= unseen_identity < len(TRAIN_SUBJECTS):
+            raise ValueError(f"unseen_identity {unseen_identity} out of range 0..{len(TRAIN_SUBJECTS) - 1}")
+        pairs = list(sentences) if sentences is not None else self.available(split)
+        subjects: List[str] = []
+        feats, rows_all, seqs = [], [], []
+        start = 0
+        dim = None
+        for subj, sent in pairs:
+            rows = self.sentence_rows(subj, sent)
+            try:
+                f = self.sentence_features(subj, sent, features_fn)
+            except ValueError as exc:
+                msg = str(exc)
+                if (" no sentence " in msg) and sentences is None:
+                    self._warn(f"{msg}; skipped")
+                    continue
+                raise
+            if dim is None:
+                dim = f.shape[2]
+            elif f.shape[2] != dim:
+                raise ValueError(f"features of {subj}/{sent} have {f.shape[2]} features per row, "
+                                 f"earlier sentences {dim}")
+            n = min(len(rows), len(f))
+            if len(rows) != len(f):
+                self._warn(f"{subj}/{sent}: {len(rows)} mesh frames but {len(f)} feature windows; "
+                           f"kept the first {n}")
+            if subj not in subjects:
+                subjects.append(subj)
+            feats.append(f[:n])
+            rows_all.append(rows[:n])
+            seqs.append((subj, sent, start, n))
+            start += n
+        if start == 0:
+            raise ValueError(f"{self.root}: the {split} split has no usable frames")
+
+        total = start
+        tidx = np.empty(total, np.int32)
+        ident = np.empty(total, np.int32)
+        starts = np.zeros(total, np.uint8)
+        for subj, _, s0, n in seqs:
+            tidx[s0:s0 + n] = subjects.index(subj)
+            ident[s0:s0 + n] = (TRAIN_SUBJECTS.index(subj) if subj in TRAIN_SUBJECTS
+                                else unseen_identity)
+            starts[s0] = 1
+        templates = np.stack([self.templates[s] for s in subjects]).astype(np.float32)
+
+        shape = (total, self.num_vertices, 3)
+        if cache_dir is not None:
+            cache_dir = os.fspath(cache_dir)
+            os.makedirs(cache_dir, exist_ok=True)
+            vpath = os.path.join(cache_dir, f"{split}_vertices.npy")
+            tmp = vpath + ".partial.npy"
+            mm = np.lib.format.open_memmap(tmp, mode="w+", dtype=np.float32, shape=shape)
+            for (_, _, s0, n), rows in zip(seqs, rows_all):
+                self._gather(rows, out=mm[s0:s0 + n])
+            mm.flush()
+            del mm
+            os.replace(tmp, vpath)
+            vertices = np.load(vpath, mmap_mode="r")
+        else:
+            vertices = np.empty(shape, np.float32)
+            for (_, _, s0, n), rows in zip(seqs, rows_all):
+                self._gather(rows, out=vertices[s0:s0 + n])
+
+        data = {
+            "features": np.ascontiguousarray(np.concatenate(feats), dtype=np.float32),
+            "vertices": vertices,
+            "templates": templates,
+            "template_index": tidx,
+            "identity": ident,
+            "sequence_start": starts,
+        }
+        info = {"subjects": subjects, "sequences": seqs, "warnings": list(self.warnings)}
+        if cache_dir is not None:
+            np.savez(os.path.join(cache_dir, f"{split}_arrays.npz"),
+                     **{k: v for k, v in data.items() if k != "vertices"},
+                     subjects=np.asarray(subjects),
+                     seq_subject=np.asarray([s[0] for s in seqs]),
+                     seq_sentence=np.asarray([s[1] for s in seqs]),
+                     seq_start=np.asarray([s[2] for s in seqs], np.int64),
+                     seq_frames=np.asarray([s[3] for s in seqs], np.int64))
+        return (data, info) if return_info else data
+
+
+def load_split(root, split: str, features_fn: Optional[FeaturesFn] = None, **options):
+    """``VocaSet(root).build_split(split, features_fn, **options)``."""
+    return VocaSet(root).build_split(split, features_fn, **options)
+
+
+def load_cached_split(cache_dir, split: str, return_info: bool = False):
+    """Reopens a split written by ``build_split(..., cache_dir=...)``; vertices memory-mapped."""
+    cache_dir = os.fspath(cache_dir)
+    vpath = os.path.join(cache_dir, f"{split}_vertices.npy")
+    apath = os.path.join(cache_dir, f"{split}_arrays.npz")
+    for p in (vpath, apath):
+        if not os.path.isfile(p):
+            raise ValueError(f"{p}: no cached {split} split")
+    vertices = np.load(vpath, mmap_mode="r", allow_pickle=False)
+    with np.load(apath, allow_pickle=False) as z:
+        data = {k: z[k] for k in TRAINER_KEYS if k != "vertices"}
+        info = {"subjects": [str(s) for s in z["subjects"]],
+                "sequences": [(str(a), str(b), int(c), int(d)) for a, b, c, d in
+                              zip(z["seq_subject"], z["seq_sentence"], z["seq_start"], z["seq_frames"])],
+                "warnings": []}
+    data["vertices"] = vertices
+    if vertices.shape[0] != data["features"].shape[0]:
+        raise ValueError(f"{vpath}: {vertices.shape[0]} frames but the cached features have "
+                         f"{data['features'].shape[0]}")
+    return (data, info) if return_info else data

@@ -1,0 +1,568 @@
+// Mesh and animation file I/O; see gdpnet/mesh.h for the contract.
+
+// OpenMesh's property containers (PropertyT<Vec2f>::push_back) trip GCC's
+// -Wmaybe-uninitialized inside libstdc++ at -O1 and above: a false positive in
+// third-party code, silenced for this translation unit only.
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+#endif
+
+#include "gdpnet/mesh.h"
+
+#include <OpenMesh/Core/IO/MeshIO.hh>
+#include <OpenMesh/Core/Mesh/PolyMesh_ArrayKernelT.hh>
+
+#include <algorithm>
+#include <cctype>
+#include <cerrno>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <limits>
+#include <sstream>
+#include <unistd.h>
+
+namespace gdpnet::mesh {
+namespace {
+
+using OMesh = OpenMesh::PolyMesh_ArrayKernelT<>;
+namespace fs = std::filesystem;
+
+[[noreturn]] void fail_read(const std::string& path, const std::string& what) {
+  throw FormatError("read_mesh: " + path + ": " + what);
+}
+
+std::string lower_ext(const std::string& path) {
+  std::string ext = fs::path(path).extension().string();
+  for (char& c : ext) c = char(std::tolower(static_cast<unsigned char>(c)));
+  return ext;
+}
+
+std::vector<std::string> split_ws(const std::string& line) {
+  std::vector<std::string> out;
+  std::istringstream is(line);
+  std::string tok;
+  while (is >> tok) out.push_back(tok);
+  return out;
+}
+
+// ---------------------------------------------------------------- PLY header scan
+
+int ply_type_size(const std::string& t) {
+  if (t == "char" || t == "uchar" || t == "int8" || t == "uint8") return 1;
+  if (t == "short" || t == "ushort" || t == "int16" || t == "uint16") return 2;
+  if (t == "int" || t == "uint" || t == "int32" || t == "uint32" || t == "float" ||
+      t == "float32")
+    return 4;
+  if (t == "double" || t == "float64") return 8;
+  return -1;
+}
+
+struct PlyElement {
+  std::string name;
+  int64_t count = 0;
+  int64_t min_record_bytes = 0;  // binary: smallest possible record (lists: 3 entries
+                                 // for faces, 0 otherwise)
+};
+
+struct PlyScan {
+  bool binary = false;
+  int64_t header_bytes = 0;
+  int64_t n_vertices = -1;
+  int64_t n_faces = 0;
+  std::vector<PlyElement> elements;
+};
+
+PlyScan scan_ply(const std::string& path, std::istream& in) {
+  PlyScan s;
+  std::string line;
+  int line_no = 0;
+  bool ended = false;
+  bool have_format = false;
+  int64_t bytes = 0;
+  while (std::getline(in, line)) {
+    bytes += int64_t(line.size()) + 1;
+    ++line_no;
+    if (!line.empty() && line.back() == '\r') line.pop_back();
+    if (line_no == 1) {
+      if (line != "ply") fail_read(path, "not a PLY file (first line is not 'ply')");
+      continue;
+    }
+    if (bytes > (1 << 20)) fail_read(path, "PLY header longer than 1 MiB");
+    std::vector<std::string> t = split_ws(line);
+    if (t.empty() || t[0] == "comment" || t[0] == "obj_info") continue;
+    if (t[0] == "end_header") {
+      ended = true;
+      break;
+    }
+    if (t[0] == "format") {
+      if (t.size() < 2) fail_read(path, "malformed PLY format line");
+      if (t[1] == "ascii") {
+        s.binary = false;
+      } else if (t[1] == "binary_little_endian" || t[1] == "binary_big_endian") {
+        s.binary = true;
+      } else {
+        fail_read(path, "unknown PLY format '" + t[1] + "'");
+      }
+      have_format = true;
+    } else if (t[0] == "element") {
+      if (t.size() != 3) fail_read(path, "malformed PLY element line '" + line + "'");
+      PlyElement e;
+      e.name = t[1];
+      char* end = nullptr;
+      errno = 0;
+      long long c = std::strtoll(t[2].c_str(), &end, 10);
+      if (errno != 0 || *end != '\0' || c < 0)
+        fail_read(path, "bad PLY element count '" + t[2] + "'");
+      e.count = c;
+      if (e.name == "vertex") s.n_vertices = c;
+      if (e.name == "face") s.n_faces = c;
+      s.elements.push_back(e);
+    } else if (t[0] == "property") {
+      if (s.elements.empty()) fail_read(path, "PLY property before any element");
+      PlyElement& e = s.elements.back();
+      if (t.size() >= 5 && t[1] == "list") {
+        int cs = ply_type_size(t[2]), is = ply_type_size(t[3]);
+        if (cs < 0 || is < 0) fail_read(path, "unknown PLY list type in '" + line + "'");
+        e.min_record_bytes += cs + (e.name == "face" ? 3 * is : 0);
+      } else if (t.size() == 3) {
+        int sz = ply_type_size(t[1]);
+        if (sz < 0) fail_read(path, "unknown PLY property type '" + t[1] + "'");
+        e.min_record_bytes += sz;
+      } else {
+        fail_read(path, "malformed PLY property line '" + line + "'");
+      }
+    } else {
+      fail_read(path, "unexpected PLY header line '" + line + "'");
+    }
+  }
+  if (!ended) fail_read(path, "PLY header has no end_header");
+  if (!have_format) fail_read(path, "PLY header has no format line");
+  if (s.n_vertices < 0) fail_read(path, "PLY header declares no vertex element");
+  s.header_bytes = bytes;
+  return s;
+}
+
+// ---------------------------------------------------------------- OBJ scan
+
+struct ObjScan {
+  int64_t n_vertices = 0;
+  int64_t n_faces = 0;
+};
+
+ObjScan scan_obj(const std::string& path, std::istream& in) {
+  ObjScan s;
+  std::string line;
+  int64_t line_no = 0;
+  while (std::getline(in, line)) {
+    ++line_no;
+    if (!line.empty() && line.back() == '\r') line.pop_back();
+    std::vector<std::string> t = split_ws(line);
+    if (t.empty()) continue;
+    const std::string where = " (line " + std::to_string(line_no) + ")";
+    if (t[0] == "v") {
+      if (t.size() < 4) fail_read(path, "vertex with fewer than 3 coordinates" + where);
+      for (int k = 1; k <= 3; ++k) {
+        char* end = nullptr;
+        float x = std::strtof(t[k].c_str(), &end);
+        if (end == t[k].c_str() || *end != '\0')
+          fail_read(path, "bad vertex coordinate '" + t[k] + "'" + where);
+        if (!std::isfinite(x))
+          fail_read(path, "non-finite vertex coordinate '" + t[k] + "'" + where);
+      }
+      ++s.n_vertices;
+    } else if (t[0] == "f") {
+      if (t.size() < 4) fail_read(path, "face with fewer than 3 vertices" + where);
+      std::vector<int64_t> ids;
+      for (size_t k = 1; k < t.size(); ++k) {
+        std::string num = t[k].substr(0, t[k].find('/'));
+        char* end = nullptr;
+        errno = 0;
+        long long v = std::strtoll(num.c_str(), &end, 10);
+        if (num.empty() || *end != '\0' || errno != 0 || v == 0)
+          fail_read(path, "bad face index '" + t[k] + "'" + where);
+        int64_t idx = v > 0 ? v - 1 : s.n_vertices + v;
+        if (idx < 0 || idx >= s.n_vertices)
+          fail_read(path, "face index " + num + " out of range (" +
+                              std::to_string(s.n_vertices) + " vertices defined before it)" +
+                              where);
+        if (std::find(ids.begin(), ids.end(), idx) != ids.end())
+          fail_read(path, "face with a repeated vertex" + where);
+        ids.push_back(idx);
+      }
+      ++s.n_faces;
+    }
+  }
+  return s;
+}
+
+}  // namespace
+
+// ---------------------------------------------------------------- read_mesh
+
+Mesh read_mesh(const std::string& path) {
+  std::error_code ec;
+  if (!fs::exists(path, ec)) fail_read(path, "file not found");
+  if (fs::is_directory(path, ec)) fail_read(path, "is a directory");
+  const std::string ext = lower_ext(path);
+  if (ext != ".ply" && ext != ".obj")
+    fail_read(path, "unsupported extension '" + ext + "' (expected .ply or .obj)");
+  const auto file_size = int64_t(fs::file_size(path, ec));
+  if (ec) fail_read(path, "cannot stat file: " + ec.message());
+  if (file_size == 0) fail_read(path, "empty file");
+
+  int64_t want_v = 0, want_f = 0;
+  {
+    std::ifstream in(path, std::ios::binary);
+    if (!in) fail_read(path, "cannot open file");
+    if (ext == ".ply") {
+      PlyScan s = scan_ply(path, in);
+      if (s.binary) {
+        int64_t need = 0;
+        for (const PlyElement& e : s.elements) {
+          if (e.min_record_bytes > 0 &&
+              e.count > (std::numeric_limits<int64_t>::max() - need) / e.min_record_bytes)
+            fail_read(path, "PLY element counts overflow");
+          need += e.count * e.min_record_bytes;
+        }
+        if (file_size - s.header_bytes < need)
+          fail_read(path, "truncated binary PLY: header needs at least " + std::to_string(need) +
+                              " data bytes, file has " +
+                              std::to_string(file_size - s.header_bytes));
+      }
+      want_v = s.n_vertices;
+      want_f = s.n_faces;
+    } else {
+      ObjScan s = scan_obj(path, in);
+      want_v = s.n_vertices;
+      want_f = s.n_faces;
+    }
+  }
+  if (want_v == 0) fail_read(path, "no vertices");
+
+  OMesh om;
+  OpenMesh::IO::Options opt;
+  bool ok = false;
+  try {
+    ok = OpenMesh::IO::read_mesh(om, path, opt);
+  } catch (const std::exception& e) {
+    fail_read(path, std::string("OpenMesh failed: ") + e.what());
+  }
+  if (!ok) fail_read(path, "unreadable or corrupt file (OpenMesh could not read it)");
+  if (int64_t(om.n_vertices()) != want_v)
+    fail_read(path, "file declares " + std::to_string(want_v) + " vertices but OpenMesh built " +
+                        std::to_string(om.n_vertices()) +
+                        " (non-manifold faces make OpenMesh duplicate vertices; refused so that "
+                        "vertex order stays that of the file)");
+  if (int64_t(om.n_faces()) != want_f)
+    fail_read(path, "file declares " + std::to_string(want_f) + " faces but OpenMesh kept " +
+                        std::to_string(om.n_faces()) +
+                        " (a face has an index out of range, a repeated vertex or fewer than 3 "
+                        "vertices)");
+
+  Mesh m;
+  m.V.resize(Eigen::Index(want_v), 3);
+  for (const auto vh : om.vertices()) {
+    const auto& p = om.point(vh);
+    for (int k = 0; k < 3; ++k) {
+      if (!std::isfinite(p[k]))
+        fail_read(path, "non-finite coordinate at vertex " + std::to_string(vh.idx()));
+      m.V(vh.idx(), k) = p[k];
+    }
+  }
+  int64_t n_tri = 0;
+  for (const auto fh : om.faces()) n_tri += int64_t(om.valence(fh)) - 2;
+  m.F.resize(Eigen::Index(n_tri), 3);
+  Eigen::Index row = 0;
+  std::vector<int32_t> poly;
+  for (const auto fh : om.faces()) {
+    poly.clear();
+    for (auto fv = om.cfv_ccwiter(fh); fv.is_valid(); ++fv) poly.push_back(fv->idx());
+    if (poly.size() < 3) fail_read(path, "face with fewer than 3 vertices");
+    for (size_t k = 1; k + 1 < poly.size(); ++k) {
+      m.F(row, 0) = poly[0];
+      m.F(row, 1) = poly[k];
+      m.F(row, 2) = poly[k + 1];
+      ++row;
+    }
+  }
+  return m;
+}
+
+// ---------------------------------------------------------------- writing
+
+namespace {
+
+void check_mesh(const Mesh& m, const char* who) {
+  const std::string w(who);
+  require(m.V.cols() == 3, w + ": V must be #V by 3");
+  require(m.F.cols() == 3 || m.F.rows() == 0, w + ": F must be #F by 3");
+  require(m.V.rows() <= std::numeric_limits<int32_t>::max(), w + ": too many vertices");
+  for (Eigen::Index i = 0; i < m.F.rows(); ++i)
+    for (Eigen::Index k = 0; k < m.F.cols(); ++k)
+      require(m.F(i, k) >= 0 && m.F(i, k) < m.V.rows(),
+              w + ": face " + std::to_string(i) + " has index " + std::to_string(m.F(i, k)) +
+                  " out of range [0, " + std::to_string(m.V.rows()) + ")");
+}
+
+std::string temp_name(const std::string& path, const std::string& ext) {
+  static int counter = 0;
+  fs::path p(path);
+  std::string stem = p.stem().string();
+  fs::path tmp = p.parent_path() / ("." + stem + ".tmp" + std::to_string(::getpid()) + "_" +
+                                    std::to_string(counter++) + ext);
+  return tmp.string();
+}
+
+void commit(const std::string& tmp, const std::string& path, const char* who) {
+  std::error_code ec;
+  fs::rename(tmp, path, ec);
+  if (ec) {
+    fs::remove(tmp, ec);
+    throw FormatError(std::string(who) + ": " + path + ": cannot rename temporary file");
+  }
+}
+
+// Writes rows of `V` (n by 3 floats, row-major) and faces of F to an OBJ file.
+void write_obj_file(const std::string& path, const float* V, int64_t n, const MatR<int32_t>& F,
+                    const char* who) {
+  const std::string tmp = temp_name(path, ".obj");
+  std::FILE* f = std::fopen(tmp.c_str(), "wb");
+  if (!f) throw FormatError(std::string(who) + ": " + path + ": cannot open for writing");
+  bool ok = std::fprintf(f, "# gdpnet\n") > 0;
+  for (int64_t i = 0; i < n && ok; ++i)
+    ok = std::fprintf(f, "v %.9g %.9g %.9g\n", double(V[3 * i]), double(V[3 * i + 1]),
+                      double(V[3 * i + 2])) > 0;
+  for (Eigen::Index i = 0; i < F.rows() && ok; ++i)
+    ok = std::fprintf(f, "f %d %d %d\n", F(i, 0) + 1, F(i, 1) + 1, F(i, 2) + 1) > 0;
+  ok = (std::fclose(f) == 0) && ok;
+  if (!ok) {
+    std::remove(tmp.c_str());
+    throw FormatError(std::string(who) + ": " + path + ": write failed");
+  }
+  commit(tmp, path, who);
+}
+
+}  // namespace
+
+void write_mesh(const std::string& path, const Mesh& mesh) {
+  check_mesh(mesh, "write_mesh");
+  const std::string ext = lower_ext(path);
+  if (ext == ".obj") {
+    write_obj_file(path, mesh.V.data(), mesh.V.rows(), mesh.F, "write_mesh");
+    return;
+  }
+  if (ext != ".ply")
+    throw FormatError("write_mesh: " + path + ": unsupported extension '" + ext +
+                      "' (expected .ply or .obj)");
+  OMesh om;
+  om.reserve(size_t(mesh.V.rows()), size_t(3 * mesh.F.rows()), size_t(mesh.F.rows()));
+  for (Eigen::Index i = 0; i < mesh.V.rows(); ++i)
+    om.add_vertex(OMesh::Point(mesh.V(i, 0), mesh.V(i, 1), mesh.V(i, 2)));
+  std::vector<OMesh::VertexHandle> vh(3);
+  for (Eigen::Index i = 0; i < mesh.F.rows(); ++i) {
+    for (int k = 0; k < 3; ++k) vh[size_t(k)] = OMesh::VertexHandle(mesh.F(i, k));
+    require(vh[0] != vh[1] && vh[1] != vh[2] && vh[0] != vh[2],
+            "write_mesh: face " + std::to_string(i) + " is degenerate (repeated vertex)");
+    require(om.add_face(vh).is_valid(),
+            "write_mesh: face " + std::to_string(i) +
+                " is non-manifold (OpenMesh refuses it; write .obj instead)");
+  }
+  const std::string tmp = temp_name(path, ".ply");
+  OpenMesh::IO::Options opt(OpenMesh::IO::Options::Binary | OpenMesh::IO::Options::LSB);
+  bool ok = false;
+  try {
+    ok = OpenMesh::IO::write_mesh(om, tmp, opt);
+  } catch (const std::exception&) {
+    ok = false;
+  }
+  if (!ok) {
+    std::error_code ec;
+    fs::remove(tmp, ec);
+    throw FormatError("write_mesh: " + path + ": OpenMesh could not write the file");
+  }
+  commit(tmp, path, "write_mesh");
+}
+
+std::vector<std::string> write_obj_sequence(const std::string& dir, const std::string& prefix,
+                                            const float* frames, int64_t n_frames,
+                                            const Mesh& topology) {
+  check_mesh(topology, "write_obj_sequence");
+  require(n_frames >= 0, "write_obj_sequence: negative frame count");
+  require(frames != nullptr || n_frames == 0, "write_obj_sequence: frames is null");
+  const int64_t n = topology.V.rows();
+  for (int64_t i = 0; i < n_frames * n * 3; ++i)
+    require(std::isfinite(frames[i]), "write_obj_sequence: non-finite value in frame " +
+                                          std::to_string(i / (n * 3)));
+  std::error_code ec;
+  fs::create_directories(dir, ec);
+  if (ec) throw FormatError("write_obj_sequence: " + dir + ": cannot create folder");
+  std::vector<std::string> paths;
+  for (int64_t f = 0; f < n_frames; ++f) {
+    char num[32];
+    std::snprintf(num, sizeof num, "_%06lld.obj", static_cast<long long>(f));
+    const std::string p = (fs::path(dir) / (prefix + num)).string();
+    write_obj_file(p, frames + f * n * 3, n, topology.F, "write_obj_sequence");
+    paths.push_back(p);
+  }
+  return paths;
+}
+
+// ---------------------------------------------------------------- npy
+
+void write_npy(const std::string& path, const float* data, const std::vector<int64_t>& shape) {
+  int64_t count = 1;
+  std::string sh = "(";
+  for (size_t i = 0; i < shape.size(); ++i) {
+    require(shape[i] >= 0, "write_npy: negative dimension");
+    require(shape[i] == 0 || count <= std::numeric_limits<int64_t>::max() / 4 / shape[i],
+            "write_npy: shape too large");
+    count *= shape[i];
+    sh += std::to_string(shape[i]);
+    if (shape.size() == 1 || i + 1 < shape.size()) sh += ",";
+    if (i + 1 < shape.size()) sh += " ";
+  }
+  sh += ")";
+  require(data != nullptr || count == 0, "write_npy: data is null");
+  std::string header = "{'descr': '<f4', 'fortran_order': False, 'shape': " + sh + ", }";
+  const size_t pre = 10;  // magic(6) + version(2) + header length(2)
+  size_t total = pre + header.size() + 1;
+  size_t padded = (total + 63) / 64 * 64;
+  header.append(padded - total, ' ');
+  header.push_back('\n');
+  require(header.size() <= 65535, "write_npy: header too long");
+
+  std::string tmp = temp_name(path, ".npy");
+  std::FILE* f = std::fopen(tmp.c_str(), "wb");
+  if (!f) throw FormatError("write_npy: " + path + ": cannot open for writing");
+  unsigned char pre_bytes[10] = {0x93, 'N', 'U', 'M', 'P', 'Y', 1, 0,
+                                 static_cast<unsigned char>(header.size() & 0xff),
+                                 static_cast<unsigned char>(header.size() >> 8)};
+  bool ok = std::fwrite(pre_bytes, 1, 10, f) == 10;
+  ok = ok && std::fwrite(header.data(), 1, header.size(), f) == header.size();
+  // float32 little-endian: the host is little-endian (x86-64, arm64).
+  ok = ok && (count == 0 || std::fwrite(data, sizeof(float), size_t(count), f) == size_t(count));
+  ok = (std::fclose(f) == 0) && ok;
+  if (!ok) {
+    std::remove(tmp.c_str());
+    throw FormatError("write_npy: " + path + ": write failed");
+  }
+  commit(tmp, path, "write_npy");
+}
+
+namespace {
+
+[[noreturn]] void fail_npy(const std::string& path, const std::string& what) {
+  throw FormatError("read_npy_float32: " + path + ": " + what);
+}
+
+// Position just after `key: ` in the header dict, or npos.
+size_t npy_value_pos(const std::string& h, const std::string& key) {
+  for (const char q : {'\'', '"'}) {
+    std::string k = std::string(1, q) + key + q;
+    size_t p = h.find(k);
+    if (p == std::string::npos) continue;
+    p = h.find(':', p + k.size());
+    if (p == std::string::npos) return p;
+    ++p;
+    while (p < h.size() && std::isspace(static_cast<unsigned char>(h[p]))) ++p;
+    return p;
+  }
+  return std::string::npos;
+}
+
+}  // namespace
+
+NpyArray read_npy_float32(const std::string& path) {
+  std::error_code ec;
+  if (!fs::exists(path, ec)) fail_npy(path, "file not found");
+  const auto file_size = int64_t(fs::file_size(path, ec));
+  if (ec) fail_npy(path, "cannot stat file");
+  std::ifstream in(path, std::ios::binary);
+  if (!in) fail_npy(path, "cannot open file");
+  unsigned char magic[8];
+  if (!in.read(reinterpret_cast<char*>(magic), 8) ||
+      std::memcmp(magic, "\x93NUMPY", 6) != 0)
+    fail_npy(path, "not a .npy file (bad magic)");
+  int64_t hlen = 0, pre = 0;
+  unsigned char lb[4] = {0, 0, 0, 0};
+  if (magic[6] == 1) {
+    if (!in.read(reinterpret_cast<char*>(lb), 2)) fail_npy(path, "truncated header");
+    hlen = lb[0] | (lb[1] << 8);
+    pre = 10;
+  } else if (magic[6] == 2 || magic[6] == 3) {
+    if (!in.read(reinterpret_cast<char*>(lb), 4)) fail_npy(path, "truncated header");
+    hlen = int64_t(lb[0]) | (int64_t(lb[1]) << 8) | (int64_t(lb[2]) << 16) |
+           (int64_t(lb[3]) << 24);
+    pre = 12;
+  } else {
+    fail_npy(path, "unsupported .npy version " + std::to_string(magic[6]));
+  }
+  if (pre + hlen > file_size) fail_npy(path, "truncated header");
+  std::string h(size_t(hlen), '\0');
+  if (!in.read(&h[0], hlen)) fail_npy(path, "truncated header");
+
+  size_t p = npy_value_pos(h, "descr");
+  if (p == std::string::npos || p >= h.size() || (h[p] != '\'' && h[p] != '"'))
+    fail_npy(path, "malformed header (no descr)");
+  size_t q = h.find(h[p], p + 1);
+  if (q == std::string::npos) fail_npy(path, "malformed header (descr)");
+  const std::string descr = h.substr(p + 1, q - p - 1);
+  int item = 0;
+  if (descr == "<f4") {
+    item = 4;
+  } else if (descr == "<f8") {
+    item = 8;
+  } else {
+    fail_npy(path, "unsupported dtype '" + descr + "' (expected '<f4' or '<f8')");
+  }
+  p = npy_value_pos(h, "fortran_order");
+  if (p == std::string::npos) fail_npy(path, "malformed header (no fortran_order)");
+  if (h.compare(p, 4, "True") == 0) fail_npy(path, "fortran_order True is not supported");
+  if (h.compare(p, 5, "False") != 0) fail_npy(path, "malformed header (fortran_order)");
+  p = npy_value_pos(h, "shape");
+  if (p == std::string::npos || p >= h.size() || h[p] != '(')
+    fail_npy(path, "malformed header (no shape)");
+  q = h.find(')', p);
+  if (q == std::string::npos) fail_npy(path, "malformed header (shape)");
+  NpyArray a;
+  int64_t count = 1;
+  {
+    std::string body = h.substr(p + 1, q - p - 1);
+    std::replace(body.begin(), body.end(), ',', ' ');
+    for (const std::string& t : split_ws(body)) {
+      char* end = nullptr;
+      errno = 0;
+      long long d = std::strtoll(t.c_str(), &end, 10);
+      if (*end == 'L') ++end;
+      if (errno != 0 || *end != '\0' || d < 0) fail_npy(path, "bad shape entry '" + t + "'");
+      if (d != 0 && count > std::numeric_limits<int64_t>::max() / 8 / d)
+        fail_npy(path, "shape too large");
+      count *= d;
+      a.shape.push_back(d);
+    }
+  }
+  const int64_t data_off = pre + hlen;
+  if (count * item > file_size - data_off)
+    fail_npy(path, "truncated data: shape needs " + std::to_string(count * item) +
+                       " bytes, file has " + std::to_string(file_size - data_off));
+  a.data.resize(size_t(count));
+  if (item == 4) {
+    if (count > 0 && !in.read(reinterpret_cast<char*>(a.data.data()), count * 4))
+      fail_npy(path, "read failed");
+  } else {
+    std::vector<double> buf(size_t(std::min<int64_t>(count, 1 << 16)));
+    for (int64_t done = 0; done < count;) {
+      const int64_t n = std::min<int64_t>(count - done, int64_t(buf.size()));
+      if (!in.read(reinterpret_cast<char*>(buf.data()), n * 8)) fail_npy(path, "read failed");
+      for (int64_t i = 0; i < n; ++i) a.data[size_t(done + i)] = float(buf[size_t(i)]);
+      done += n;
+    }
+  }
+  return a;
+}
+
+}  // namespace gdpnet::mesh
