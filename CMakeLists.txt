@@ -30,6 +30,8 @@ find_package(OpenMP REQUIRED)
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(SNDFILE REQUIRED IMPORTED_TARGET sndfile)
 pkg_check_modules(SOXR REQUIRED IMPORTED_TARGET soxr)
+# Speech synthesis with phoneme events for the synthetic corpus.
+pkg_check_modules(ESPEAK REQUIRED IMPORTED_TARGET espeak-ng)
 
 set(GDPNET_WARNINGS -Wall -Wextra -Wpedantic -Wno-unused-parameter)
 # GCC 12 reports false "may be used uninitialized" inside its own AVX-512 intrinsics

@@ -10,6 +10,17 @@ adds the command line (``python3 -m gdpnet``) and small Python helpers.
 try:
     from ._native import (  # noqa: F401
         MODEL_FORMAT_VERSION,
+        NATIVE_FEATURE_TYPE,
+        add_impulses,
+        add_white_noise,
+        audio_features,
+        coloured_noise,
+        decode_audio,
+        demo_head,
+        mix_noise,
+        resample,
+        samples_features,
+        synthesize,
         Cancelled,
         Constraint,
         FormatError,
@@ -35,7 +46,9 @@ except ImportError as exc:  # pragma: no cover - only without a build
 from .training import make_configs, train  # noqa: E402,F401
 
 __all__ = [
-    "MODEL_FORMAT_VERSION", "Cancelled", "Constraint", "FormatError", "Model", "ModelConfig",
+    "MODEL_FORMAT_VERSION", "NATIVE_FEATURE_TYPE", "add_impulses", "add_white_noise",
+    "audio_features", "coloured_noise", "decode_audio", "demo_head", "mix_noise", "resample", "samples_features",
+    "synthesize", "Cancelled", "Constraint", "FormatError", "Model", "ModelConfig",
     "TrainConfig", "Trainer", "__version__", "apply_variant", "make_configs", "max_threads",
     "parse_constraint", "pca", "read_mesh", "train", "write_mesh", "write_obj_sequence",
 ]

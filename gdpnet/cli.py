@@ -22,6 +22,18 @@ def _cmd_info(args) -> int:
     return 0
 
 
+def _cmd_features(args) -> int:
+    import numpy as np
+
+    from ._native import NATIVE_FEATURE_TYPE, audio_features
+
+    feats = audio_features(args.audio, fps=args.fps)
+    np.save(args.out, feats)
+    print(f"{args.out}: {feats.shape[0]} windows of 16 x {feats.shape[2]} "
+          f"({NATIVE_FEATURE_TYPE}, {args.fps:g} fps)")
+    return 0
+
+
 def _cmd_bench(args) -> int:
     from . import bench
 
@@ -49,6 +61,14 @@ def build_parser() -> argparse.ArgumentParser:
                    help="also time one real epoch on a VOCASET-sized set (needs about 6 GB RAM, ~1 min)")
     b.add_argument("--only", choices=["infer", "train", "vocaset"], help=argparse.SUPPRESS)
     b.set_defaults(func=_cmd_bench)
+
+    f = sub.add_parser("features", help="native speech features of an audio file as (F, 16, D) .npy",
+                       description="Decodes WAV/FLAC/OGG, resamples to 16 kHz and writes the "
+                                   "native log-mel windows, one per output frame.")
+    f.add_argument("audio", help="audio file (WAV, FLAC, OGG)")
+    f.add_argument("--out", required=True, help="output .npy path")
+    f.add_argument("--fps", type=float, default=60.0, help="output frame rate (default 60)")
+    f.set_defaults(func=_cmd_features)
 
     i = sub.add_parser("info", help="print a model file's configuration and metadata")
     i.add_argument("model", help="model file (.safetensors)")

@@ -5,7 +5,7 @@ add_library(gdpnet_core STATIC ${GDPNET_CORE_SOURCES})
 target_include_directories(gdpnet_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include
                                        PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
 target_link_libraries(gdpnet_core PUBLIC Eigen3::Eigen OpenMP::OpenMP_CXX nlohmann_json::nlohmann_json
-                                         OpenMeshCore OpenMeshTools PkgConfig::SNDFILE PkgConfig::SOXR)
+                                         OpenMeshCore OpenMeshTools PkgConfig::SNDFILE PkgConfig::SOXR PkgConfig::ESPEAK)
 target_compile_options(gdpnet_core PRIVATE ${GDPNET_WARNINGS} PUBLIC ${GDPNET_OPT_FLAGS})
 # All parallelism is the core's own (see gdpnet/parallel.h): Eigen stays single-threaded.
 target_compile_definitions(gdpnet_core PUBLIC GDPNET_VERSION="${PROJECT_VERSION}" EIGEN_DONT_PARALLELIZE)

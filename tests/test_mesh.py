@@ -54,3 +54,16 @@ def test_errors(tmp_path):
         gdpnet.read_mesh(str(tmp_path / "junk.ply"))
     with pytest.raises(ValueError, match="faces has shape"):
         gdpnet.write_mesh(str(tmp_path / "x.ply"), np.zeros((3, 3)), np.zeros((1, 4)))
+
+
+def test_demo_head(tmp_path):
+    h = gdpnet.demo_head()
+    v, f = h["vertices"], h["faces"]
+    assert 4500 <= len(v) <= 5500 and f.max() < len(v)
+    loop = np.asarray(h["mouth_loop"])
+    assert len(loop) >= 16
+    assert v[loop, 2].mean() > v[:, 2].mean()  # the mouth is on the front of the head
+    path = str(tmp_path / "head.ply")
+    gdpnet.write_mesh(path, v, f)
+    v2, f2 = gdpnet.read_mesh(path)
+    assert np.array_equal(v, v2) and np.array_equal(f, f2)

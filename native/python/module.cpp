@@ -3,7 +3,11 @@
 // release the GIL; Python callables serve as progress and cancel callbacks; C++ errors
 // arrive as ValueError (bad arguments), gdpnet.FormatError (a ValueError: bad files),
 // gdpnet.Cancelled (a RuntimeError) or RuntimeError with their message.
+#include "gdpnet/audio.h"
+#include "gdpnet/demo_head.h"
+#include "gdpnet/features.h"
 #include "gdpnet/mesh.h"
+#include "gdpnet/speech.h"
 #include "gdpnet/model.h"
 #include "gdpnet/pca.h"
 #include "gdpnet/trainer.h"
@@ -94,6 +98,7 @@ struct PyData {
   CArray<float> features, vertices, templates, rhat;
   CArray<int32_t> template_index, identity;
   CArray<uint8_t> sequence_start;
+  bool has_rhat = false, has_starts = false;  // a default array_t is an empty array, not null
   TrainData view;
 };
 
@@ -127,11 +132,13 @@ PyData make_data(const ModelConfig& c, const py::dict& d, const char* what) {
   py::object ss = get("sequence_start", false);
   if (!ss.is_none()) {
     p.sequence_start = CArray<uint8_t>::ensure(ss);
+    p.has_starts = bool(p.sequence_start);
     expect_shape(p.sequence_start, (w + " sequence_start").c_str(), {F});
   }
   py::object rh = get("rhat", false);
   if (!rh.is_none()) {
     p.rhat = CArray<float>::ensure(rh);
+    p.has_rhat = bool(p.rhat);
     expect_shape(p.rhat, (w + " rhat").c_str(), {F, c.latent});
   }
   p.view.frames = F;
@@ -141,8 +148,8 @@ PyData make_data(const ModelConfig& c, const py::dict& d, const char* what) {
   p.view.templates = p.templates.data();
   p.view.template_index = p.template_index.data();
   p.view.identity = p.identity.data();
-  p.view.sequence_start = p.sequence_start ? p.sequence_start.data() : nullptr;
-  p.view.rhat = p.rhat ? p.rhat.data() : nullptr;
+  p.view.sequence_start = p.has_starts ? p.sequence_start.data() : nullptr;
+  p.view.rhat = p.has_rhat ? p.rhat.data() : nullptr;
   return p;
 }
 
@@ -493,5 +500,102 @@ PYBIND11_MODULE(_native, m) {
       },
       py::arg("dir"), py::arg("prefix"), py::arg("frames"), py::arg("faces"),
       "Writes frames (F,N,3) as prefix_000000.obj ... in dir; returns the paths.");
+  // --- audio, features, speech -------------------------------------------------------
+  auto to_numpy = [](const std::vector<float>& v) { return copy_array(v.data(), {py::ssize_t(v.size())}); };
+  auto from_numpy = [](const py::object& x, const char* name) {
+    CArray<float> a = CArray<float>::ensure(x);
+    if (!a || a.ndim() != 1) throw InvalidArgument(std::string(name) + " must be a 1-D float array");
+    return std::vector<float>(a.data(), a.data() + a.size());
+  };
+  auto windows_to_numpy = [](const features::Windows& w) {
+    return copy_array(w.data.data(), {py::ssize_t(w.frames), py::ssize_t(w.window), py::ssize_t(w.dim)});
+  };
+  m.attr("NATIVE_FEATURE_TYPE") = features::kLogMelType;
+  m.def("decode_audio",
+      [to_numpy](const std::string& path, int sample_rate) {
+        audio::Decoded d;
+        {
+          py::gil_scoped_release nogil;
+          d = sample_rate > 0 ? audio::load_mono(path, sample_rate) : audio::decode(path);
+        }
+        return py::make_tuple(to_numpy(d.samples), d.sample_rate);
+      },
+      py::arg("path"), py::arg("sample_rate") = 16000,
+      "Decodes WAV/FLAC/OGG to mono float32 and resamples to sample_rate (0 keeps the file's "
+      "rate) -> (samples, rate). FormatError names the file and the problem.");
+  m.def("resample", [to_numpy, from_numpy](const py::object& x, double in_rate, double out_rate) {
+        return to_numpy(audio::resample(from_numpy(x, "samples"), in_rate, out_rate));
+      }, py::arg("samples"), py::arg("in_rate"), py::arg("out_rate"), "libsoxr HQ resampling of mono audio.");
+  m.def("audio_features",
+      [windows_to_numpy](const std::string& path, double fps) {
+        features::Windows w;
+        {
+          py::gil_scoped_release nogil;
+          w = features::logmel_windows_from_file(path, fps);
+        }
+        return windows_to_numpy(w);
+      },
+      py::arg("path"), py::arg("fps") = 60.0,
+      "Native log-mel windows (F, 16, 40) of an audio file, F = round(duration * fps).");
+  m.def("samples_features",
+      [windows_to_numpy, from_numpy](const py::object& x, int sample_rate, double fps) {
+        const auto v = from_numpy(x, "samples");
+        return windows_to_numpy(features::logmel_windows(v, sample_rate, fps));
+      },
+      py::arg("samples"), py::arg("sample_rate"), py::arg("fps") = 60.0,
+      "Native log-mel windows (F, 16, 40) of mono samples.");
+  m.def("add_white_noise", [to_numpy, from_numpy](const py::object& x, double snr_db, uint64_t seed) {
+        return to_numpy(audio::add_white_noise(from_numpy(x, "samples"), snr_db, seed));
+      }, py::arg("samples"), py::arg("snr_db"), py::arg("seed") = 0);
+  m.def("mix_noise", [to_numpy, from_numpy](const py::object& x, const py::object& noise, double snr_db) {
+        return to_numpy(audio::mix_noise(from_numpy(x, "samples"), from_numpy(noise, "noise"), snr_db));
+      }, py::arg("samples"), py::arg("noise"), py::arg("snr_db"));
+  m.def("coloured_noise", [to_numpy](std::size_t n, double exponent, uint64_t seed) {
+        return to_numpy(audio::coloured_noise(n, exponent, seed));
+      }, py::arg("n"), py::arg("exponent"), py::arg("seed") = 0, "0 white, 1 pink, 2 brown; unit power.");
+  m.def("add_impulses",
+      [to_numpy, from_numpy](const py::object& x, int rate, double per_second, double amplitude, uint64_t seed) {
+        return to_numpy(audio::add_impulses(from_numpy(x, "samples"), rate, per_second, amplitude, seed));
+      }, py::arg("samples"), py::arg("sample_rate"), py::arg("per_second"), py::arg("amplitude"),
+      py::arg("seed") = 0);
+  m.def("synthesize",
+      [to_numpy](const std::string& text, const std::string& language, const std::string& variant,
+                 int rate_wpm, int pitch, int pitch_range) {
+        speech::Voice v;
+        v.language = language;
+        v.variant = variant;
+        v.rate_wpm = rate_wpm;
+        v.pitch = pitch;
+        v.pitch_range = pitch_range;
+        speech::Utterance u;
+        {
+          py::gil_scoped_release nogil;
+          u = speech::synthesize(text, v);
+        }
+        py::list ph;
+        for (const auto& p : u.phonemes) ph.append(py::make_tuple(p.ipa, p.start_s, p.stressed));
+        py::dict d;
+        d["samples"] = to_numpy(u.samples);
+        d["sample_rate"] = u.sample_rate;
+        d["phonemes"] = ph;
+        return d;
+      },
+      py::arg("text"), py::arg("language") = "en", py::arg("variant") = "", py::arg("rate_wpm") = 160,
+      py::arg("pitch") = 50, py::arg("pitch_range") = 50,
+      "espeak-ng speech: {'samples', 'sample_rate', 'phonemes': [(ipa, start_s, stressed)]}.");
+  m.def("demo_head", [] {
+        const mesh::DemoHead h = mesh::make_demo_head();
+        py::array_t<float> v({py::ssize_t(h.mesh.V.rows()), py::ssize_t(3)});
+        std::copy(h.mesh.V.data(), h.mesh.V.data() + h.mesh.V.size(), v.mutable_data());
+        py::array_t<int32_t> f({py::ssize_t(h.mesh.F.rows()), py::ssize_t(3)});
+        std::copy(h.mesh.F.data(), h.mesh.F.data() + h.mesh.F.size(), f.mutable_data());
+        py::dict d;
+        d["vertices"] = v;
+        d["faces"] = f;
+        d["mouth_loop"] = h.mouth_loop;
+        d["lip_vertices"] = h.lip_vertices;
+        d["neck_loop"] = h.neck_loop;
+        return d;
+      }, "The built-in demo head (about 5,000 vertices, open mouth loop), generated in code.");
   m.def("max_threads", [] { return omp_get_max_threads(); }, "OpenMP threads used by default.");
 }
