@@ -10,6 +10,8 @@ adds the command line (``python3 -m gdpnet``) and small Python helpers.
 try:
     from ._native import (  # noqa: F401
         MODEL_FORMAT_VERSION,
+        MouthRig,
+        articulation_track,
         NATIVE_FEATURE_TYPE,
         add_impulses,
         add_white_noise,
@@ -46,7 +48,7 @@ except ImportError as exc:  # pragma: no cover - only without a build
 from .training import make_configs, train  # noqa: E402,F401
 
 __all__ = [
-    "MODEL_FORMAT_VERSION", "NATIVE_FEATURE_TYPE", "add_impulses", "add_white_noise",
+    "MODEL_FORMAT_VERSION", "MouthRig", "articulation_track", "NATIVE_FEATURE_TYPE", "add_impulses", "add_white_noise",
     "audio_features", "coloured_noise", "decode_audio", "demo_head", "mix_noise", "resample", "samples_features",
     "synthesize", "Cancelled", "Constraint", "FormatError", "Model", "ModelConfig",
     "TrainConfig", "Trainer", "__version__", "apply_variant", "make_configs", "max_threads",

@@ -34,6 +34,35 @@ def _cmd_features(args) -> int:
     return 0
 
 
+def _cmd_synth(args) -> int:
+    import time
+
+    from . import synth
+    from ._native import demo_head, read_mesh
+
+    if args.demo_head:
+        head = demo_head()
+        template, loop = head["vertices"], head["mouth_loop"]
+    else:
+        if not args.template or not args.mouth_loop:
+            raise ValueError("give --demo-head, or --template MESH with --mouth-loop LOOP.json "
+                             "(a JSON list of the mouth boundary loop's vertex indices)")
+        template, _ = read_mesh(args.template)
+        with open(args.mouth_loop) as f:
+            loop = json.load(f)
+    t0 = time.perf_counter()
+
+    def progress(done, total):
+        print(f"\rsynth: {done}/{total}", end="", file=sys.stderr, flush=True)
+
+    info = synth.generate(template, loop, args.out, subjects=args.subjects, sentences=args.sentences,
+                          seed=args.seed, language=args.language, fps=args.fps, progress=progress)
+    print(file=sys.stderr)
+    print(f"{args.out}: {len(info['speakers'])} speakers, {info['frames']} frames "
+          f"in {time.perf_counter() - t0:.1f} s")
+    return 0
+
+
 def _cmd_bench(args) -> int:
     from . import bench
 
@@ -69,6 +98,21 @@ def build_parser() -> argparse.ArgumentParser:
     f.add_argument("--out", required=True, help="output .npy path")
     f.add_argument("--fps", type=float, default=60.0, help="output frame rate (default 60)")
     f.set_defaults(func=_cmd_features)
+
+    y = sub.add_parser("synth", help="generate a synthetic talking-head corpus in VOCASET's format",
+                       description="Speech by espeak-ng, mouth motion by a procedural rig driven by "
+                                   "the phoneme timing; see gdpnet/synth.py.")
+    src = y.add_mutually_exclusive_group(required=True)
+    src.add_argument("--template", help="template mesh (PLY/OBJ) with an open mouth")
+    src.add_argument("--demo-head", action="store_true", help="use the built-in demo head")
+    y.add_argument("--mouth-loop", help="JSON list of the template's mouth boundary loop indices")
+    y.add_argument("--out", required=True, help="output folder")
+    y.add_argument("--subjects", type=int, default=12)
+    y.add_argument("--sentences", type=int, default=40)
+    y.add_argument("--seed", type=int, default=0)
+    y.add_argument("--language", default="en")
+    y.add_argument("--fps", type=float, default=60.0)
+    y.set_defaults(func=_cmd_synth)
 
     i = sub.add_parser("info", help="print a model file's configuration and metadata")
     i.add_argument("model", help="model file (.safetensors)")

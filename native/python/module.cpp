@@ -3,7 +3,9 @@
 // release the GIL; Python callables serve as progress and cancel callbacks; C++ errors
 // arrive as ValueError (bad arguments), gdpnet.FormatError (a ValueError: bad files),
 // gdpnet.Cancelled (a RuntimeError) or RuntimeError with their message.
+#include "gdpnet/articulation.h"
 #include "gdpnet/audio.h"
+#include "gdpnet/mouth_rig.h"
 #include "gdpnet/demo_head.h"
 #include "gdpnet/features.h"
 #include "gdpnet/mesh.h"
@@ -597,5 +599,55 @@ PYBIND11_MODULE(_native, m) {
         d["neck_loop"] = h.neck_loop;
         return d;
       }, "The built-in demo head (about 5,000 vertices, open mouth loop), generated in code.");
+  m.def("articulation_track",
+      [](const py::list& phonemes, double duration_s, double fps, const py::object& gains, double timing_offset_s) {
+        std::vector<speech::PhonemeEvent> ev;
+        for (const auto& item : phonemes) {
+          const auto t = item.cast<py::tuple>();
+          if (t.size() < 2) throw InvalidArgument("phonemes must be (ipa, start_s[, stressed]) tuples");
+          speech::PhonemeEvent e;
+          e.ipa = t[0].cast<std::string>();
+          e.start_s = t[1].cast<double>();
+          ev.push_back(e);
+        }
+        articulation::Style style;
+        style.timing_offset_s = timing_offset_s;
+        if (!gains.is_none()) {
+          const auto g = gains.cast<std::vector<float>>();
+          if (g.size() != articulation::kChannels) throw InvalidArgument("gains must have 6 values");
+          std::copy(g.begin(), g.end(), style.gain.begin());
+        }
+        const MatR<float> tr = articulation::track(ev, duration_s, fps, style);
+        return copy_array(tr.data(), {py::ssize_t(tr.rows()), py::ssize_t(tr.cols())});
+      },
+      py::arg("phonemes"), py::arg("duration_s"), py::arg("fps"), py::arg("gains") = py::none(),
+      py::arg("timing_offset_s") = 0.0,
+      "Coarticulated articulation (F, 6): jaw, round, protrude, spread, close, tuck.");
+  py::class_<rig::MouthRig>(m, "MouthRig", "Procedural mouth rig built from a template's mouth loop.")
+      .def(py::init([](const py::object& vertices, const std::vector<int32_t>& loop) {
+             CArray<float> v = CArray<float>::ensure(vertices);
+             if (!v) throw InvalidArgument("vertices must be a float array (N, 3)");
+             expect_shape(v, "vertices", {-1, 3});
+             return new rig::MouthRig(MatR<float>(CMapR<float>(v.data(), v.shape(0), 3)), loop);
+           }), py::arg("vertices"), py::arg("mouth_loop"))
+      .def("animate", [](const rig::MouthRig& r, const py::object& track, py::ssize_t n) {
+             CArray<float> t = CArray<float>::ensure(track);
+             if (!t) throw InvalidArgument("track must be a float array (F, 6)");
+             expect_shape(t, "track", {-1, articulation::kChannels});
+             const MatR<float> tr = CMapR<float>(t.data(), t.shape(0), t.shape(1));
+             py::array_t<float> out({t.shape(0), n, py::ssize_t(3)});
+             float* o = out.mutable_data();
+             {
+               py::gil_scoped_release nogil;
+               r.animate(tr, o);
+             }
+             return out;
+           }, py::arg("track"), py::arg("num_vertices"), "Vertices (F, N, 3) for a track (F, 6).")
+      .def("lip_gap", [](const rig::MouthRig& r, const py::object& verts) {
+             CArray<float> v = CArray<float>::ensure(verts);
+             expect_shape(v, "vertices", {-1, 3});
+             return r.lip_gap(v.data());
+           }, py::arg("vertices"), "Vertical lip opening (m) of one frame's vertices (N, 3).")
+      .def_property_readonly("lip_region", &rig::MouthRig::lip_region);
   m.def("max_threads", [] { return omp_get_max_threads(); }, "OpenMP threads used by default.");
 }

@@ -1,0 +1,171 @@
+"""The synthetic talking-head corpus (SPEC section 5), written in VOCASET's file format.
+
+Every sentence is spoken by espeak-ng (``gdpnet.synthesize``); its phoneme events drive
+the articulation track (``gdpnet.articulation_track``) and the mouth rig built on the
+speaker's own template (``gdpnet.MouthRig``), so sound and motion share one clock.
+Speakers differ in voice (variant, pitch, rate), identity shape (a smooth deformation
+of the template) and speaking style (articulation gains, timing). Deterministic from
+the seed. Files written (read back by ``gdpnet.vocaset.VocaSet``):
+
+    data_verts.npy            (frames, N, 3) float32 (VOCASET's is float64; both are read)
+    templates.pkl             subject -> (N, 3)
+    raw_audio_fixed.pkl       subject -> sentence -> {'audio', 'sample_rate'}
+    subj_seq_to_idx.pkl       subject -> sentence -> frame -> row of data_verts
+    corpus.json               split, lip vertices, mouth loop, speakers, texts
+"""
+from __future__ import annotations
+
+import json
+import os
+import pickle
+import time
+from typing import Callable, Optional
+
+import numpy as np
+
+from . import vocaset
+
+# Words chosen so that the generated sentences cover every English phoneme (including
+# /ʒ/ in "measure", /ð/ in "the", /θ/ in "thin", /ŋ/ in "song", /ɔɪ/ in "boy").
+_SUBJECTS = ["the boy", "my mother", "a young child", "the old judge", "our neighbour", "the shy zebra",
+             "a thin fisherman", "the choir", "your father", "the pilot", "a vivid poet", "the quiet monk"]
+_VERBS = ["wanted", "measured", "bought", "pushed", "found", "showed", "juggled", "watched", "carried",
+          "thought about", "loved", "borrowed", "painted", "hid", "fixed"]
+_OBJECTS = ["the huge blue map", "a bag of rich oranges", "the leather shoes", "a cup of warm milk",
+            "the broken vase", "three yellow pears", "the treasure chest", "a dozen eggs", "the pleasure boat",
+            "an awful cough", "the noisy toy", "a fine violin", "the thick rope", "the wide window"]
+_PLACES = ["near the harbour", "at the zoo", "in the garage", "under the bridge", "before lunch",
+           "during the song", "by the church", "on Thursday morning", "after the vision test",
+           "beside the mountain path", "in the vast jungle", "with much joy"]
+
+#: Default voices: espeak-ng variants, one per speaker (cycled beyond 12).
+_VARIANTS = ["m1", "f1", "m2", "f2", "m3", "f3", "m4", "f4", "m5", "f5", "m6", "m7"]
+
+#: Languages of the cross-language test set.
+CROSS_LANGUAGES = {"de": "Guten Morgen, wir fahren heute mit dem Zug nach Berlin.",
+                   "fr": "Le petit garçon mange une pomme rouge dans le jardin.",
+                   "es": "Mi madre compra pan fresco cada mañana en el mercado."}
+
+
+def make_sentence(rng: np.random.Generator) -> str:
+    s = f"{rng.choice(_SUBJECTS)} {rng.choice(_VERBS)} {rng.choice(_OBJECTS)} {rng.choice(_PLACES)}."
+    return s[0].upper() + s[1:]
+
+
+def _sentence_pool(rng, count: int, exclude: set) -> list[str]:
+    out, seen = [], set(exclude)
+    for _ in range(count * 50):
+        if len(out) == count:
+            break
+        s = make_sentence(rng)
+        if s not in seen:
+            seen.add(s)
+            out.append(s)
+    if len(out) < count:
+        raise ValueError(f"could not generate {count} distinct sentences")
+    return out
+
+
+def _identity_shape(template: np.ndarray, rng: np.random.Generator, mouth_centre: np.ndarray) -> np.ndarray:
+    """A smooth deformation: anisotropic scale plus a few Gaussian bumps (3-5 mm), kept
+    small at the mouth so the rig's loop stays open."""
+    v = template.astype(np.float64)
+    centre = v.mean(0)
+    scale = 1.0 + rng.uniform(-0.04, 0.04, 3)
+    out = centre + (v - centre) * scale
+    extent = np.ptp(v, 0).max()
+    for _ in range(5):
+        c = v[rng.integers(len(v))]
+        width = rng.uniform(0.15, 0.3) * extent
+        amp = rng.uniform(0.003, 0.005) * rng.choice([-1, 1])
+        normal_dir = (c - centre) / (np.linalg.norm(c - centre) + 1e-9)
+        w = np.exp(-np.sum((v - c) ** 2, 1) / (2 * width ** 2))
+        w *= 1 - np.exp(-np.sum((v - mouth_centre) ** 2, 1) / (2 * (0.03 * extent / 0.23) ** 2))
+        out += amp * w[:, None] * normal_dir[None, :]
+    return out.astype(np.float32)
+
+
+def generate(template: np.ndarray, mouth_loop, out_dir: str, *, subjects: int = 12, sentences: int = 40,
+             seed: int = 0, fps: float = 60.0, language: str = "en",
+             progress: Optional[Callable[[int, int], None]] = None) -> dict:
+    """Writes the corpus to ``out_dir`` and returns the corpus.json content."""
+    from . import _native as nat
+
+    if subjects < 3:
+        raise ValueError("subjects must be at least 3 (train, validation, test)")
+    if sentences < 1:
+        raise ValueError("sentences must be at least 1")
+    template = np.ascontiguousarray(template, np.float32)
+    loop = [int(i) for i in mouth_loop]
+    rng = np.random.default_rng(seed)
+    n_val = n_test = max(1, subjects // 6)
+    n_train = subjects - n_val - n_test
+    names = [f"Synth_{i:02d}_{_VARIANTS[i % len(_VARIANTS)]}" for i in range(subjects)]
+    roles = ["train"] * n_train + ["val"] * n_val + ["test"] * n_test
+    half = max(1, sentences // 2)
+    train_texts = _sentence_pool(rng, sentences, set())
+    held_texts = _sentence_pool(rng, sentences - half + 1, set(train_texts))  # disjoint from training
+    mouth_centre = template[loop].mean(0)
+    os.makedirs(out_dir, exist_ok=True)
+    speakers, templates, audio, index, texts = [], {}, {}, {}, {}
+    plan = []
+    for si, name in enumerate(names):
+        voice = dict(language=language, variant=_VARIANTS[si % len(_VARIANTS)],
+                     rate_wpm=int(rng.integers(145, 185)), pitch=int(rng.integers(30, 71)))
+        gains = np.clip(rng.normal(1.0, 0.12, 6), 0.7, 1.3).astype(np.float32)
+        offset = float(rng.uniform(-0.015, 0.015))
+        shape = _identity_shape(template, rng, mouth_centre)
+        templates[name] = shape
+        speakers.append(dict(name=name, role=roles[si], voice=voice, gains=gains.tolist(), timing_offset_s=offset))
+        if roles[si] == "train":
+            ids = list(range(1, sentences + 1))
+            pool = train_texts
+        else:  # VOCASET: validation and test subjects read sentences 21-40
+            ids = list(range(half + 1, sentences + 1)) or [1]
+            pool = held_texts
+        for k, sid in enumerate(ids):
+            plan.append((si, name, vocaset.sentence_key(sid), pool[k % len(pool)], voice, gains, offset))
+    total = len(plan)
+    # First pass: audio and tracks (frame counts), then one memory-mapped data_verts.
+    rendered, frames_total = [], 0
+    rigs = {}
+    for i, (si, name, key, text, voice, gains, offset) in enumerate(plan):
+        utt = nat.synthesize(text, **voice)
+        dur = len(utt["samples"]) / utt["sample_rate"]
+        track = nat.articulation_track(utt["phonemes"], dur, fps, gains=gains.tolist(), timing_offset_s=offset)
+        rendered.append((name, key, text, utt, track))
+        frames_total += len(track)
+        if progress:
+            progress(i + 1, 2 * total)
+    n = len(template)
+    verts = np.lib.format.open_memmap(os.path.join(out_dir, "data_verts.npy"), mode="w+",
+                                      dtype=np.float32, shape=(frames_total, n, 3))
+    row = 0
+    for i, (name, key, text, utt, track) in enumerate(rendered):
+        if name not in rigs:
+            rigs[name] = nat.MouthRig(templates[name], loop)
+        verts[row:row + len(track)] = rigs[name].animate(track, n)
+        index.setdefault(name, {})[key] = {f: row + f for f in range(len(track))}
+        audio.setdefault(name, {})[key] = {"audio": utt["samples"], "sample_rate": utt["sample_rate"]}
+        texts.setdefault(name, {})[key] = text
+        row += len(track)
+        if progress:
+            progress(total + i + 1, 2 * total)
+    verts.flush()
+    del verts
+    for fname, obj in (("templates.pkl", templates), ("raw_audio_fixed.pkl", audio),
+                       ("subj_seq_to_idx.pkl", index)):
+        with open(os.path.join(out_dir, fname), "wb") as f:
+            pickle.dump(obj, f, protocol=2)
+    lip = sorted(set(int(i) for i in rigs[names[0]].lip_region))
+    info = {
+        "format": "gdpnet-synthetic-corpus", "version": 1, "seed": seed, "fps": fps,
+        "num_vertices": n, "frames": int(frames_total), "language": language,
+        "split": {"train": [s["name"] for s in speakers if s["role"] == "train"],
+                  "val": [s["name"] for s in speakers if s["role"] == "val"],
+                  "test": [s["name"] for s in speakers if s["role"] == "test"]},
+        "lip_vertices": lip, "mouth_loop": loop, "speakers": speakers, "texts": texts,
+    }
+    with open(os.path.join(out_dir, "corpus.json"), "w") as f:
+        json.dump(info, f, indent=1, ensure_ascii=False)
+    return info

@@ -1,0 +1,74 @@
+"""The synthetic corpus: VOCASET file set, determinism, disjoint split, motion follows phonemes."""
+import json
+import os
+
+import numpy as np
+import pytest
+
+import gdpnet
+from gdpnet import synth, vocaset
+
+
+@pytest.fixture(scope="module")
+def corpus(tmp_path_factory):
+    head = gdpnet.demo_head()
+    out = str(tmp_path_factory.mktemp("corpus"))
+    info = synth.generate(head["vertices"], head["mouth_loop"], out, subjects=4, sentences=4, seed=5)
+    return out, info, head
+
+
+def test_files_and_split(corpus):
+    out, info, head = corpus
+    for name in ("data_verts.npy", "templates.pkl", "raw_audio_fixed.pkl", "subj_seq_to_idx.pkl", "corpus.json"):
+        assert os.path.exists(os.path.join(out, name)), name
+    assert json.load(open(os.path.join(out, "corpus.json")))["frames"] == info["frames"]
+    split = info["split"]
+    assert len(split["train"]) == 2 and len(split["val"]) == 1 and len(split["test"]) == 1
+    train_texts = {t for s in split["train"] for t in info["texts"][s].values()}
+    held = {t for s in split["val"] + split["test"] for t in info["texts"][s].values()}
+    assert train_texts and held and not (train_texts & held)
+    assert info["lip_vertices"]
+
+
+def test_read_back_with_the_vocaset_reader(corpus):
+    out, info, head = corpus
+    ds = vocaset.VocaSet(out)
+    subj = info["split"]["train"][0]
+    v = ds.sentence_vertices(subj, "sentence01")
+    assert v.dtype == np.float32 and v.shape[1:] == head["vertices"].shape
+    audio = ds.raw_audio[subj]["sentence01"]
+    dur = len(audio["audio"]) / audio["sample_rate"]
+    assert 1.0 < dur < 8.0
+    assert len(v) == round(dur * 60)
+
+
+def test_deterministic(corpus, tmp_path):
+    out, info, head = corpus
+    again = synth.generate(head["vertices"], head["mouth_loop"], str(tmp_path), subjects=4, sentences=4, seed=5)
+    assert again["texts"] == info["texts"]
+    a = np.load(os.path.join(out, "data_verts.npy"), mmap_mode="r")
+    b = np.load(os.path.join(str(tmp_path), "data_verts.npy"), mmap_mode="r")
+    assert np.array_equal(a, b)
+
+
+def test_mouth_follows_phonemes(corpus):
+    out, info, head = corpus
+    ds = vocaset.VocaSet(out)
+    subj = info["split"]["train"][0]
+    rig = gdpnet.MouthRig(ds.templates[subj], head["mouth_loop"])
+    closed, opened = [], []
+    for sent, text in info["texts"][subj].items():
+        v = ds.sentence_vertices(subj, sent)
+        voice = next(s["voice"] for s in info["speakers"] if s["name"] == subj)
+        ph = gdpnet.synthesize(text, **voice)["phonemes"]
+        for (ipa, t0, _), (_, t1, _) in zip(ph, ph[1:]):
+            if t1 - t0 < 0.05:
+                continue
+            f = min(len(v) - 1, int(round(((t0 + t1) / 2 - 0.05) * 60)))
+            gap = rig.lip_gap(v[f])
+            if ipa in ("m", "p", "b"):
+                closed.append(gap)
+            elif ipa in ("ɑː", "æ", "ɑ", "a", "aɪ", "aʊ"):
+                opened.append(gap)
+    assert closed and opened
+    assert np.median(opened) > np.median(closed) + 0.004  # open vowels open the lips 4+ mm more
