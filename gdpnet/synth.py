@@ -38,6 +38,10 @@ _PLACES = ["near the harbour", "at the zoo", "in the garage", "under the bridge"
            "during the song", "by the church", "on Thursday morning", "after the vision test",
            "beside the mountain path", "in the vast jungle", "with much joy"]
 
+_ENDINGS = ["while it was raining", "and then laughed loudly", "before going back home",
+            "because of the cold weather", "without saying a single word", "as the sun went down",
+            "and everybody cheered", "although nobody knew why"]
+
 #: Default voices: espeak-ng variants, one per speaker (cycled beyond 12).
 _VARIANTS = ["m1", "f1", "m2", "f2", "m3", "f3", "m4", "f4", "m5", "f5", "m6", "m7"]
 
@@ -48,7 +52,8 @@ CROSS_LANGUAGES = {"de": "Guten Morgen, wir fahren heute mit dem Zug nach Berlin
 
 
 def make_sentence(rng: np.random.Generator) -> str:
-    s = f"{rng.choice(_SUBJECTS)} {rng.choice(_VERBS)} {rng.choice(_OBJECTS)} {rng.choice(_PLACES)}."
+    s = (f"{rng.choice(_SUBJECTS)} {rng.choice(_VERBS)} {rng.choice(_OBJECTS)} {rng.choice(_PLACES)} "
+         f"{rng.choice(_ENDINGS)}.")
     return s[0].upper() + s[1:]
 
 
