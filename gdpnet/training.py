@@ -33,8 +33,11 @@ def train(data: dict, identity_names: Sequence[str], variant: str = "f", *,
     """Trains a model on ``data`` (a dict of arrays, see Trainer.run) and returns
     ``(model, history, completed)``. Sizes are read from the arrays."""
     feats, verts = data["features"], data["vertices"]
+    feature_type = options.pop("feature_type", None)
+    if feature_type is None:
+        feature_type = "deepspeech" if feats.shape[2] == 29 else "gdpnet-logmel40-v1"
     mc, tc = make_configs(variant, num_vertices=verts.shape[1], feature_dim=feats.shape[2],
-                          num_identities=len(identity_names), **options)
+                          num_identities=len(identity_names), feature_type=feature_type, **options)
     trainer = Trainer(mc, tc, list(identity_names))
     trainer.initialize(data)
     completed = trainer.run(data, validation, progress, cancel)

@@ -207,6 +207,22 @@ class VocaSet:
         self.warnings: List[str] = []
 
     # -- files --------------------------------------------------------------------------
+        # A synthetic corpus (gdpnet.synth) names its own split and training subjects.
+        self.corpus = None
+        self.train_subjects = list(TRAIN_SUBJECTS)
+        cpath = self._path("corpus.json")
+        if os.path.isfile(cpath):
+            import json
+
+            try:
+                with open(cpath) as f:
+                    corpus = json.load(f)
+                split = corpus["split"]
+                self.train_subjects = [str(x) for x in split["train"]]
+            except (ValueError, KeyError, TypeError) as exc:
+                raise ValueError(f"{cpath}: not a valid corpus description ({exc})") from exc
+            self.corpus = corpus
+
     def _path(self, f):
         return os.path.join(self.root, f)
 
@@ -331,11 +347,22 @@ class VocaSet:
         return _ds.check_windows(features_fn(samples, rate), f"features of {where}", feature_dim=None)
 
     # -- split --------------------------------------------------------------------------
+    def split_sentences(self, split: str) -> List[Tuple[str, str]]:
+        """(subject, sentence) pairs of a split: VOCASET's official split, or for a synthetic
+        corpus (a corpus.json beside the files) the split it was generated with, its
+        subjects' sentences in the index in sentence order."""
+        if self.corpus is None:
+            return split_sentences(split)
+        if split not in self.corpus["split"]:
+            raise ValueError(f"unknown split '{split}' (expected train, val or test)")
+        return [(subj, sent) for subj in self.corpus["split"][split]
+                for sent in sorted(self.index.get(subj, {}))]
+
     def available(self, split: str) -> List[Tuple[str, str]]:
         """The split's (subject, sentence) pairs that the index holds. A missing subject is an
         error; missing sentences (VOCASET lacks a few) are skipped with a warning."""
         pairs, missing = [], {}
-        for subj, sent in split_sentences(split):
+        for subj, sent in self.split_sentences(split):
             if subj not in self.index:
                 raise ValueError(f"{INDEX_FILE}: no subject '{subj}' (needed by the {split} split)")
             if subj not in self.templates:
@@ -368,12 +395,12 @@ class VocaSet:
         frames)], 'warnings'}.
         """
         if isinstance(unseen_identity, str):
-            if unseen_identity not in TRAIN_SUBJECTS:
+            if unseen_identity not in self.train_subjects:
                 raise ValueError(f"unseen_identity '{unseen_identity}' is not a training subject")
-            unseen_identity = TRAIN_SUBJECTS.index(unseen_identity)
+            unseen_identity = self.train_subjects.index(unseen_identity)
         unseen_identity = int(unseen_identity)
-        if not 0 <= unseen_identity < len(TRAIN_SUBJECTS):
-            raise ValueError(f"unseen_identity {unseen_identity} out of range 0..{len(TRAIN_SUBJECTS) - 1}")
+        if not 0 <= unseen_identity < len(self.train_subjects):
+            raise ValueError(f"unseen_identity {unseen_identity} out of range 0..{len(self.train_subjects) - 1}")
         pairs = list(sentences) if sentences is not None else self.available(split)
         subjects: List[str] = []
         feats, rows_all, seqs = [], [], []
@@ -413,7 +440,7 @@ class VocaSet:
         starts = np.zeros(total, np.uint8)
         for subj, _, s0, n in seqs:
             tidx[s0:s0 + n] = subjects.index(subj)
-            ident[s0:s0 + n] = (TRAIN_SUBJECTS.index(subj) if subj in TRAIN_SUBJECTS
+            ident[s0:s0 + n] = (self.train_subjects.index(subj) if subj in self.train_subjects
                                 else unseen_identity)
             starts[s0] = 1
         templates = np.stack([self.templates[s] for s in subjects]).astype(np.float32)

@@ -72,3 +72,26 @@ def test_mouth_follows_phonemes(corpus):
                 opened.append(gap)
     assert closed and opened
     assert np.median(opened) > np.median(closed) + 0.004  # open vowels open the lips 4+ mm more
+
+
+def test_build_split_uses_the_corpus_split(corpus):
+    out, info, head = corpus
+    ds = vocaset.VocaSet(out)
+    train = ds.build_split("train", features_fn=lambda x, r: gdpnet.samples_features(x, r, fps=60))
+    val = ds.build_split("val", features_fn=lambda x, r: gdpnet.samples_features(x, r, fps=60))
+    assert sorted(set(train["identity"].tolist())) == [0, 1]
+    assert set(val["identity"].tolist()) == {0}
+    assert train["features"].shape[1:] == (16, 40)
+    assert len(train["features"]) == len(train["vertices"])
+    assert train["sequence_start"].sum() == 2 * 4
+
+
+def test_train_on_the_synthetic_corpus(corpus):
+    out, info, head = corpus
+    ds = vocaset.VocaSet(out)
+    fn = lambda x, r: gdpnet.samples_features(x, r, fps=60)  # noqa: E731
+    train = ds.build_split("train", features_fn=fn)
+    model, history, done = gdpnet.train(train, info["split"]["train"], "a", epochs=4, seed=0,
+                                        pairs_per_batch=32, learning_rate=1e-3)
+    assert done and history[-1]["loss"] < history[0]["loss"]
+    assert model.num_vertices == len(head["vertices"])
