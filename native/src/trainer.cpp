@@ -225,17 +225,33 @@ void Trainer::adam_update() {
     }
 }
 
+void Trainer::gather(const TrainData& d, const std::vector<int64_t>& frame, AVec<float>& feat,
+                     AVec<float>& style, AVec<float>& res, AVec<float>* rhat) const {
+  const ModelConfig& c = net_.config();
+  const int B = int(frame.size()), S = c.num_identities, L = c.latent;
+  const int64_t m = 3 * int64_t(c.num_vertices), fw = int64_t(c.window) * c.feature_dim;
+  feat.resize(size_t(B) * fw);
+  style.assign(size_t(B) * S, 0.f);
+  res.resize(size_t(B) * m);
+  if (rhat) rhat->resize(size_t(B) * L);
+#pragma omp parallel for schedule(dynamic, 4) if (int64_t(B) * m > 65536)
+  for (int r = 0; r < B; ++r) {
+    const int64_t f = frame[size_t(r)];
+    std::memcpy(feat.data() + r * fw, d.features + f * fw, sizeof(float) * size_t(fw));
+    style[size_t(r) * S + size_t(d.identity[f])] = 1.f;
+    const float* y = d.vertices + f * m;
+    const float* tp = d.templates + int64_t(d.template_index[f]) * m;
+    float* o = res.data() + r * m;
+    for (int64_t j = 0; j < m; ++j) o[j] = tp[j] - y[j];
+    if (rhat) std::memcpy(rhat->data() + size_t(r) * L, d.rhat + f * L, sizeof(float) * L);
+  }
+}
+
 LossTerms Trainer::step(const TrainData& d, const int64_t* current, int P) {
   require(initialized_, "trainer: call initialize() (or resume) before training");
-  const ModelConfig& c = net_.config();
-  const int B = 2 * P, W = c.window, D = c.feature_dim, S = c.num_identities, L = c.latent;
-  const int64_t m = 3 * int64_t(c.num_vertices), fw = int64_t(W) * D;
+  const int B = 2 * P;
   Scratch& s = *scratch_;
-  s.features.resize(size_t(B) * fw);
-  s.style.assign(size_t(B) * S, 0.f);
-  s.residual.resize(size_t(B) * m);
   const bool need_rhat = tc_.constraint != Constraint::None;
-  if (need_rhat) s.rhat.resize(size_t(B) * L);
   std::vector<int64_t> frame(static_cast<size_t>(B));
   for (int p = 0; p < P; ++p) {
     const int64_t cur = current[p];
@@ -244,17 +260,7 @@ LossTerms Trainer::step(const TrainData& d, const int64_t* current, int P) {
     frame[size_t(p)] = start ? cur : cur - 1;  // a sequence's first frame pairs with itself
     frame[size_t(P + p)] = cur;
   }
-#pragma omp parallel for schedule(dynamic, 4) if (int64_t(B) * m > 65536)
-  for (int r = 0; r < B; ++r) {
-    const int64_t f = frame[size_t(r)];
-    std::memcpy(s.features.data() + r * fw, d.features + f * fw, sizeof(float) * size_t(fw));
-    s.style[size_t(r) * S + size_t(d.identity[f])] = 1.f;
-    const float* y = d.vertices + f * m;
-    const float* tp = d.templates + int64_t(d.template_index[f]) * m;
-    float* o = s.residual.data() + r * m;
-    for (int64_t j = 0; j < m; ++j) o[j] = tp[j] - y[j];
-    if (need_rhat) std::memcpy(s.rhat.data() + size_t(r) * L, d.rhat + f * L, sizeof(float) * L);
-  }
+  gather(d, frame, s.features, s.style, s.residual, need_rhat ? &s.rhat : nullptr);
   Batch<float> batch;
   batch.pairs = P;
   batch.features = s.features.data();
@@ -280,26 +286,22 @@ EpochStats Trainer::evaluate(const TrainData& d) const {
   require(initialized_, "trainer: not initialised");
   validate_data(d, "validation data", false);
   const ModelConfig& c = net_.config();
-  const int W = c.window, D = c.feature_dim, S = c.num_identities;
-  const int64_t m = 3 * int64_t(c.num_vertices), fw = int64_t(W) * D;
+  const int64_t m = 3 * int64_t(c.num_vertices);
   const int P = tc_.pairs_per_batch;
   ThreadScope threads(tc_.threads);
   Activations<float> act;
-  AVec<float> feat(size_t(2 * P) * fw), style(size_t(2 * P) * S), res(size_t(2 * P) * m);
+  AVec<float> feat, style, res;
   double pos = 0, vel = 0;
   for (int64_t begin = 0; begin < d.frames; begin += P) {
     const int p = int(std::min<int64_t>(P, d.frames - begin)), B = 2 * p;
-    std::fill(style.begin(), style.end(), 0.f);
-    for (int r = 0; r < B; ++r) {
-      const int64_t cur = begin + (r < p ? r : r - p);
+    std::vector<int64_t> frame(static_cast<size_t>(B));
+    for (int r = 0; r < p; ++r) {
+      const int64_t cur = begin + r;
       const bool start = cur == 0 || (d.sequence_start && d.sequence_start[cur]);
-      const int64_t f = r < p && !start ? cur - 1 : cur;
-      std::memcpy(feat.data() + r * fw, d.features + f * fw, sizeof(float) * size_t(fw));
-      style[size_t(r) * S + size_t(d.identity[f])] = 1.f;
-      const float* y = d.vertices + f * m;
-      const float* tp = d.templates + int64_t(d.template_index[f]) * m;
-      for (int64_t j = 0; j < m; ++j) res[size_t(r * m + j)] = tp[j] - y[j];
+      frame[size_t(r)] = start ? cur : cur - 1;
+      frame[size_t(p + r)] = cur;
     }
+    gather(d, frame, feat, style, res, nullptr);
     act.resize(c, net_.layout(), B);
     net_.forward_coeffs(params_.data(), norm_, B, feat.data(), style.data(), act);
     MapR<float> E(res.data(), B, m);

@@ -92,6 +92,10 @@ class Trainer {
 
  private:
   void validate_data(const TrainData& d, const char* what, bool need_rhat) const;
+  /// Copies the rows of `frames` (2P) into batch buffers: features, one-hot style,
+  /// template - y residual, and r_hat when `rhat` is not null.
+  void gather(const TrainData& d, const std::vector<int64_t>& frames, AVec<float>& features,
+              AVec<float>& style, AVec<float>& residual, AVec<float>* rhat) const;
   void adam_update();
   struct Scratch;
   Network<float> net_;
