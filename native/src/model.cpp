@@ -61,6 +61,14 @@ void take_params(const st::File& f, const ParamLayout& layout, const std::string
   }
 }
 
+const std::string& meta_field(const st::File& f, const char* key, const std::string& what,
+                              const char* kind) {
+  auto it = f.metadata.find(key);
+  if (it == f.metadata.end())
+    throw FormatError(what + ": not a GDPnet " + kind + " (metadata '" + key + "' is missing)");
+  return it->second;
+}
+
 void put_norm(st::File& f, const FeatureNorm& norm) {
   const int64_t d = int64_t(norm.mean.size());
   f.tensors["norm.mean"] = st::Tensor{{d}, norm.mean};
@@ -233,10 +241,7 @@ Model Model::load(const std::string& path) {
   st::File f = st::read_file(path);
   const std::string what = path;
   auto meta = [&](const char* key) -> const std::string& {
-    auto it = f.metadata.find(key);
-    if (it == f.metadata.end())
-      throw FormatError(what + ": not a GDPnet model (metadata '" + key + "' is missing)");
-    return it->second;
+    return detail::meta_field(f, key, what, "model");
   };
   if (meta("format") != kFormatName)
     throw FormatError(what + ": not a GDPnet model (format is '" + meta("format") + "', expected '" +

@@ -20,6 +20,11 @@ void put_params(st::File& f, const ParamLayout& layout, const std::string& prefi
 void take_params(const st::File& f, const ParamLayout& layout, const std::string& prefix,
                  float* buf, const std::string& what);
 
+/// Metadata value `key`; FormatError "<what>: not a GDPnet <kind> (metadata '<key>' is
+/// missing)" when absent. kind: "model" or "checkpoint".
+const std::string& meta_field(const st::File& f, const char* key, const std::string& what,
+                              const char* kind);
+
 /// Tensors "norm.mean" and "norm.std", shape (D).
 void put_norm(st::File& f, const FeatureNorm& norm);
 FeatureNorm take_norm(const st::File& f, int feature_dim, const std::string& what);

@@ -431,10 +431,7 @@ void Trainer::save_checkpoint(const std::string& path) const {
 std::unique_ptr<Trainer> Trainer::resume(const std::string& path, int epochs_override) {
   st::File f = st::read_file(path);
   auto meta = [&](const char* key) -> const std::string& {
-    auto it = f.metadata.find(key);
-    if (it == f.metadata.end())
-      throw FormatError(path + ": not a GDPnet checkpoint (metadata '" + key + "' is missing)");
-    return it->second;
+    return detail::meta_field(f, key, path, "checkpoint");
   };
   if (meta("format") != kCheckpointFormat)
     throw FormatError(path + ": not a GDPnet checkpoint (format is '" + meta("format") + "')");
