@@ -5,6 +5,7 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <filesystem>
 #include <map>
 #include <set>
@@ -23,9 +24,14 @@ void check_rig(const MatR<float>& V, const std::vector<int32_t>& loop, const std
   const double rest = gap_for(r, V, Target{});
   const double open = gap_for(r, V, segment_target("ɑ"));
   const double closed = gap_for(r, V, segment_target("m"));
-  EXPECT_GT(open - rest, 0.008) << what << ": /ɑ/ opens the lips by 8+ mm (got " << (open - rest) * 1e3 << " mm)";
+  // jaw = 1 opens by the configured 15 mm; /ɑ/ (jaw 0.95) by about 14
+  Target jaw1{};
+  jaw1[kJaw] = 1;
+  EXPECT_NEAR(gap_for(r, V, jaw1) - rest, rig::RigConfig{}.jaw_max_opening_m, 2e-4) << what;
+  EXPECT_GT(open - rest, 0.012) << what << ": /ɑ/ opens the lips by 12+ mm (got " << (open - rest) * 1e3 << " mm)";
   EXPECT_LT(open - rest, 0.016) << what;
-  EXPECT_LT(closed, rest) << what << ": /m/ closes the lips";
+  EXPECT_LT(std::abs(closed), 0.0015) << what << ": /m/ brings the lips together (gap " << closed * 1e3
+                                      << " mm, rest " << rest * 1e3 << " mm)";
   // Rounding narrows the mouth, spreading widens it.
   auto width = [&](const Target& a) {
     const MatR<float> v = V + r.displacement(a);
@@ -80,7 +86,44 @@ TEST(MouthRig, FlameSample) {
       for (int v : {e.first, e.second})
         if (m.V(v, 1) > -0.07 && m.V(v, 1) < -0.03 && m.V(v, 2) > 0.02) loop.insert(v);
   ASSERT_EQ(loop.size(), 32u);
-  check_rig(m.V, std::vector<int32_t>(loop.begin(), loop.end()), "FLAME");
+  const std::vector<int32_t> found = rig::find_mouth_loop(m.V, m.F);
+  EXPECT_EQ(std::set<int32_t>(found.begin(), found.end()), loop);
+  check_rig(m.V, found, "FLAME");
+}
+
+TEST(MouthRig, FindsTheDemoHeadsMouth) {
+  const mesh::DemoHead h = mesh::make_demo_head();
+  std::vector<int32_t> found = rig::find_mouth_loop(h.mesh.V, h.mesh.F), want = h.mouth_loop;
+  std::sort(found.begin(), found.end());
+  std::sort(want.begin(), want.end());
+  EXPECT_EQ(found, want);
+  const auto loops = rig::boundary_loops(h.mesh.F);
+  ASSERT_EQ(loops.size(), 2u);  // neck (largest) and mouth
+  EXPECT_EQ(loops[0].size(), h.neck_loop.size());
+  // walking order: consecutive loop vertices share a boundary edge
+  for (size_t k = 0; k < loops[1].size(); ++k) {
+    const int32_t a = loops[1][k], b = loops[1][(k + 1) % loops[1].size()];
+    bool edge = false;
+    for (int64_t f = 0; f < h.mesh.F.rows() && !edge; ++f)
+      for (int j = 0; j < 3; ++j)
+        edge |= (h.mesh.F(f, j) == a && h.mesh.F(f, (j + 1) % 3) == b) || (h.mesh.F(f, j) == b && h.mesh.F(f, (j + 1) % 3) == a);
+    EXPECT_TRUE(edge) << k;
+  }
+}
+
+TEST(MouthRig, NoMouthIsAnError) {
+  // A closed tetrahedron has no boundary; an open square has a loop of 4.
+  MatR<float> V(4, 3);
+  V << 0, 0, 0, 1, 0, 0, 0, 1, 0, 0, 0, 1;
+  MatR<int32_t> F(4, 3);
+  F << 0, 2, 1, 0, 1, 3, 0, 3, 2, 1, 2, 3;
+  EXPECT_TRUE(rig::boundary_loops(F).empty());
+  try {
+    rig::find_mouth_loop(V, F);
+    FAIL() << "expected InvalidArgument";
+  } catch (const InvalidArgument& e) {
+    EXPECT_NE(std::string(e.what()).find("0 boundary loop"), std::string::npos) << e.what();
+  }
 }
 
 TEST(MouthRig, RefusesBadLoops) {

@@ -16,6 +16,8 @@ try:
         add_impulses,
         add_white_noise,
         audio_features,
+        boundary_loops,
+        find_mouth_loop,
         coloured_noise,
         decode_audio,
         demo_head,
@@ -49,7 +51,7 @@ from .training import make_configs, train  # noqa: E402,F401
 
 __all__ = [
     "MODEL_FORMAT_VERSION", "MouthRig", "articulation_track", "NATIVE_FEATURE_TYPE", "add_impulses", "add_white_noise",
-    "audio_features", "coloured_noise", "decode_audio", "demo_head", "mix_noise", "resample", "samples_features",
+    "audio_features", "boundary_loops", "find_mouth_loop", "coloured_noise", "decode_audio", "demo_head", "mix_noise", "resample", "samples_features",
     "synthesize", "Cancelled", "Constraint", "FormatError", "Model", "ModelConfig",
     "TrainConfig", "Trainer", "__version__", "apply_variant", "make_configs", "max_threads",
     "parse_constraint", "pca", "read_mesh", "train", "write_mesh", "write_obj_sequence",

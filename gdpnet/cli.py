@@ -38,25 +38,27 @@ def _cmd_synth(args) -> int:
     import time
 
     from . import synth
-    from ._native import demo_head, read_mesh
+    from ._native import demo_head, find_mouth_loop, read_mesh
 
     if args.demo_head:
         head = demo_head()
         template, loop = head["vertices"], head["mouth_loop"]
     else:
-        if not args.template or not args.mouth_loop:
-            raise ValueError("give --demo-head, or --template MESH with --mouth-loop LOOP.json "
-                             "(a JSON list of the mouth boundary loop's vertex indices)")
-        template, _ = read_mesh(args.template)
-        with open(args.mouth_loop) as f:
-            loop = json.load(f)
+        template, faces = read_mesh(args.template)
+        if args.mouth_loop:
+            with open(args.mouth_loop) as f:
+                loop = json.load(f)
+        else:
+            loop = find_mouth_loop(template, faces)
+            print(f"synth: mouth loop found on {args.template}: {len(loop)} vertices", file=sys.stderr)
     t0 = time.perf_counter()
 
     def progress(done, total):
         print(f"\rsynth: {done}/{total}", end="", file=sys.stderr, flush=True)
 
     info = synth.generate(template, loop, args.out, subjects=args.subjects, sentences=args.sentences,
-                          seed=args.seed, language=args.language, fps=args.fps, progress=progress)
+                          seed=args.seed, language=args.language, fps=args.fps,
+                          cross_language=not args.no_cross_language, progress=progress)
     print(file=sys.stderr)
     print(f"{args.out}: {len(info['speakers'])} speakers, {info['frames']} frames "
           f"in {time.perf_counter() - t0:.1f} s")
@@ -105,13 +107,16 @@ def build_parser() -> argparse.ArgumentParser:
     src = y.add_mutually_exclusive_group(required=True)
     src.add_argument("--template", help="template mesh (PLY/OBJ) with an open mouth")
     src.add_argument("--demo-head", action="store_true", help="use the built-in demo head")
-    y.add_argument("--mouth-loop", help="JSON list of the template's mouth boundary loop indices")
+    y.add_argument("--mouth-loop", help="JSON list of the template's mouth boundary loop indices "
+                                        "(default: found from the mesh's boundary loops)")
     y.add_argument("--out", required=True, help="output folder")
     y.add_argument("--subjects", type=int, default=12)
     y.add_argument("--sentences", type=int, default=40)
     y.add_argument("--seed", type=int, default=0)
     y.add_argument("--language", default="en")
     y.add_argument("--fps", type=float, default=60.0)
+    y.add_argument("--no-cross-language", action="store_true",
+                   help="skip OUT/cross_language (the test speakers reading German, French and Spanish)")
     y.set_defaults(func=_cmd_synth)
 
     i = sub.add_parser("info", help="print a model file's configuration and metadata")

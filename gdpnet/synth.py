@@ -18,7 +18,6 @@ from __future__ import annotations
 import json
 import os
 import pickle
-import time
 from typing import Callable, Optional
 
 import numpy as np
@@ -45,24 +44,45 @@ _ENDINGS = ["while it was raining", "and then laughed loudly", "before going bac
 #: Default voices: espeak-ng variants, one per speaker (cycled beyond 12).
 _VARIANTS = ["m1", "f1", "m2", "f2", "m3", "f3", "m4", "f4", "m5", "f5", "m6", "m7"]
 
-#: Languages of the cross-language test set.
-CROSS_LANGUAGES = {"de": "Guten Morgen, wir fahren heute mit dem Zug nach Berlin.",
-                   "fr": "Le petit garçon mange une pomme rouge dans le jardin.",
-                   "es": "Mi madre compra pan fresco cada mañana en el mercado."}
+#: Cross-language test set: sentences per language, spoken by the test speakers' identities
+#: (their espeak-ng variant on that language's voice). The model never hears these languages
+#: in training.
+CROSS_LANGUAGES = {
+    "de": ["Guten Morgen, wir fahren heute mit dem Zug nach Berlin.",
+           "Die kleine Katze schläft gern auf dem warmen Sofa.",
+           "Mein Bruder kauft frisches Brot beim Bäcker um die Ecke.",
+           "Im Sommer schwimmen wir oft im großen blauen See."],
+    "fr": ["Le petit garçon mange une pomme rouge dans le jardin.",
+           "Nous partons demain matin pour visiter la vieille ville.",
+           "Ma grand-mère prépare une soupe chaude tous les dimanches.",
+           "Le musicien joue du piano pendant toute la soirée."],
+    "es": ["Mi madre compra pan fresco cada mañana en el mercado.",
+           "Los niños juegan al fútbol en el parque después de clase.",
+           "El viejo pescador vuelve al puerto con su barca azul.",
+           "Mañana vamos a visitar a nuestros abuelos en el pueblo."],
+}
+
+_PARTS = (_SUBJECTS, _VERBS, _OBJECTS, _PLACES, _ENDINGS)
 
 
-def make_sentence(rng: np.random.Generator) -> str:
-    s = (f"{rng.choice(_SUBJECTS)} {rng.choice(_VERBS)} {rng.choice(_OBJECTS)} {rng.choice(_PLACES)} "
-         f"{rng.choice(_ENDINGS)}.")
+def make_sentence(rng: np.random.Generator, pick: Optional[list] = None) -> str:
+    """A random sentence from the word lists, or the one whose parts are ``pick`` (indices)."""
+    words = [part[i] if pick else rng.choice(part) for part, i in zip(_PARTS, pick or [0] * len(_PARTS))]
+    s = " ".join(words) + "."
     return s[0].upper() + s[1:]
 
 
-def _sentence_pool(rng, count: int, exclude: set) -> list[str]:
+def _sentence_pool(rng, count: int, exclude: set, cover: bool = False) -> list[str]:
+    """``count`` distinct sentences not in ``exclude``. With ``cover``, the first ones go
+    through every entry of every word list (in a seeded order), so that 15 or more
+    sentences use every word and thus every English phoneme."""
     out, seen = [], set(exclude)
-    for _ in range(count * 50):
+    perms = [rng.permutation(len(part)) for part in _PARTS]
+    rounds = max(len(part) for part in _PARTS) if cover else 0
+    for k in range(count * 50):
         if len(out) == count:
             break
-        s = make_sentence(rng)
+        s = make_sentence(rng, [int(pm[k % len(pm)]) for pm in perms] if k < rounds else None)
         if s not in seen:
             seen.add(s)
             out.append(s)
@@ -90,12 +110,62 @@ def _identity_shape(template: np.ndarray, rng: np.random.Generator, mouth_centre
     return out.astype(np.float32)
 
 
-def generate(template: np.ndarray, mouth_loop, out_dir: str, *, subjects: int = 12, sentences: int = 40,
-             seed: int = 0, fps: float = 60.0, language: str = "en",
-             progress: Optional[Callable[[int, int], None]] = None) -> dict:
-    """Writes the corpus to ``out_dir`` and returns the corpus.json content."""
+def _write_corpus(out_dir: str, plan: list, templates: dict, loop: list, fps: float, info: dict,
+                  progress: Optional[Callable[[int, int], None]] = None, done: int = 0, total: int = 0) -> dict:
+    """Speaks and animates every (name, key, text, voice, gains, offset) of ``plan`` and
+    writes VOCASET's file set plus corpus.json (``info`` completed with frames, lips, texts)."""
     from . import _native as nat
 
+    os.makedirs(out_dir, exist_ok=True)
+    # First pass: audio and tracks (frame counts), then one memory-mapped data_verts.
+    rendered, frames_total = [], 0
+    for name, key, text, voice, gains, offset in plan:
+        utt = nat.synthesize(text, **voice)
+        dur = len(utt["samples"]) / utt["sample_rate"]
+        track = nat.articulation_track(utt["phonemes"], dur, fps, gains=list(gains), timing_offset_s=offset)
+        rendered.append((name, key, text, utt, track))
+        frames_total += len(track)
+        done += 1
+        if progress:
+            progress(done, total)
+    n = len(next(iter(templates.values())))
+    verts = np.lib.format.open_memmap(os.path.join(out_dir, "data_verts.npy"), mode="w+",
+                                      dtype=np.float32, shape=(frames_total, n, 3))
+    audio, index, texts, rigs, row = {}, {}, {}, {}, 0
+    for name, key, text, utt, track in rendered:
+        if name not in rigs:
+            rigs[name] = nat.MouthRig(templates[name], loop)
+        verts[row:row + len(track)] = rigs[name].animate(track, n)
+        index.setdefault(name, {})[key] = {f: row + f for f in range(len(track))}
+        audio.setdefault(name, {})[key] = {"audio": utt["samples"], "sample_rate": utt["sample_rate"]}
+        texts.setdefault(name, {})[key] = text
+        row += len(track)
+        done += 1
+        if progress:
+            progress(done, total)
+    verts.flush()
+    del verts
+    for fname, obj in (("templates.pkl", templates), ("raw_audio_fixed.pkl", audio),
+                       ("subj_seq_to_idx.pkl", index)):
+        with open(os.path.join(out_dir, fname), "wb") as f:
+            pickle.dump(obj, f, protocol=2)
+    first = next(iter(rigs.values()))
+    info = dict(info, num_vertices=n, frames=int(frames_total),
+                lip_vertices=sorted(set(int(i) for i in first.lip_region)), mouth_loop=loop, texts=texts)
+    with open(os.path.join(out_dir, "corpus.json"), "w") as f:
+        json.dump(info, f, indent=1, ensure_ascii=False)
+    return info
+
+
+def generate(template: np.ndarray, mouth_loop, out_dir: str, *, subjects: int = 12, sentences: int = 40,
+             seed: int = 0, fps: float = 60.0, language: str = "en", cross_language: bool = True,
+             progress: Optional[Callable[[int, int], None]] = None) -> dict:
+    """Writes the corpus to ``out_dir`` and returns the corpus.json content.
+
+    With ``cross_language``, ``out_dir/cross_language`` receives a second corpus in the
+    same format: the test speakers (same identity shapes, variants and styles) reading
+    ``CROSS_LANGUAGES`` sentences in German, French and Spanish, all in its "test" split;
+    its corpus.json has "language": "cross" and a per-sentence "languages" map."""
     if subjects < 3:
         raise ValueError("subjects must be at least 3 (train, validation, test)")
     if sentences < 1:
@@ -108,69 +178,42 @@ def generate(template: np.ndarray, mouth_loop, out_dir: str, *, subjects: int = 
     names = [f"Synth_{i:02d}_{_VARIANTS[i % len(_VARIANTS)]}" for i in range(subjects)]
     roles = ["train"] * n_train + ["val"] * n_val + ["test"] * n_test
     half = max(1, sentences // 2)
-    train_texts = _sentence_pool(rng, sentences, set())
+    train_texts = _sentence_pool(rng, sentences, set(), cover=True)
     held_texts = _sentence_pool(rng, sentences - half + 1, set(train_texts))  # disjoint from training
     mouth_centre = template[loop].mean(0)
-    os.makedirs(out_dir, exist_ok=True)
-    speakers, templates, audio, index, texts = [], {}, {}, {}, {}
-    plan = []
+    speakers, templates, plan, cross_plan = [], {}, [], []
     for si, name in enumerate(names):
         voice = dict(language=language, variant=_VARIANTS[si % len(_VARIANTS)],
                      rate_wpm=int(rng.integers(145, 185)), pitch=int(rng.integers(30, 71)))
         gains = np.clip(rng.normal(1.0, 0.12, 6), 0.7, 1.3).astype(np.float32)
         offset = float(rng.uniform(-0.015, 0.015))
-        shape = _identity_shape(template, rng, mouth_centre)
-        templates[name] = shape
+        templates[name] = _identity_shape(template, rng, mouth_centre)
         speakers.append(dict(name=name, role=roles[si], voice=voice, gains=gains.tolist(), timing_offset_s=offset))
         if roles[si] == "train":
-            ids = list(range(1, sentences + 1))
-            pool = train_texts
+            ids, pool = list(range(1, sentences + 1)), train_texts
         else:  # VOCASET: validation and test subjects read sentences 21-40
-            ids = list(range(half + 1, sentences + 1)) or [1]
-            pool = held_texts
+            ids, pool = list(range(half + 1, sentences + 1)) or [1], held_texts
         for k, sid in enumerate(ids):
-            plan.append((si, name, vocaset.sentence_key(sid), pool[k % len(pool)], voice, gains, offset))
-    total = len(plan)
-    # First pass: audio and tracks (frame counts), then one memory-mapped data_verts.
-    rendered, frames_total = [], 0
-    rigs = {}
-    for i, (si, name, key, text, voice, gains, offset) in enumerate(plan):
-        utt = nat.synthesize(text, **voice)
-        dur = len(utt["samples"]) / utt["sample_rate"]
-        track = nat.articulation_track(utt["phonemes"], dur, fps, gains=gains.tolist(), timing_offset_s=offset)
-        rendered.append((name, key, text, utt, track))
-        frames_total += len(track)
-        if progress:
-            progress(i + 1, 2 * total)
-    n = len(template)
-    verts = np.lib.format.open_memmap(os.path.join(out_dir, "data_verts.npy"), mode="w+",
-                                      dtype=np.float32, shape=(frames_total, n, 3))
-    row = 0
-    for i, (name, key, text, utt, track) in enumerate(rendered):
-        if name not in rigs:
-            rigs[name] = nat.MouthRig(templates[name], loop)
-        verts[row:row + len(track)] = rigs[name].animate(track, n)
-        index.setdefault(name, {})[key] = {f: row + f for f in range(len(track))}
-        audio.setdefault(name, {})[key] = {"audio": utt["samples"], "sample_rate": utt["sample_rate"]}
-        texts.setdefault(name, {})[key] = text
-        row += len(track)
-        if progress:
-            progress(total + i + 1, 2 * total)
-    verts.flush()
-    del verts
-    for fname, obj in (("templates.pkl", templates), ("raw_audio_fixed.pkl", audio),
-                       ("subj_seq_to_idx.pkl", index)):
-        with open(os.path.join(out_dir, fname), "wb") as f:
-            pickle.dump(obj, f, protocol=2)
-    lip = sorted(set(int(i) for i in rigs[names[0]].lip_region))
-    info = {
-        "format": "gdpnet-synthetic-corpus", "version": 1, "seed": seed, "fps": fps,
-        "num_vertices": n, "frames": int(frames_total), "language": language,
-        "split": {"train": [s["name"] for s in speakers if s["role"] == "train"],
-                  "val": [s["name"] for s in speakers if s["role"] == "val"],
-                  "test": [s["name"] for s in speakers if s["role"] == "test"]},
-        "lip_vertices": lip, "mouth_loop": loop, "speakers": speakers, "texts": texts,
-    }
-    with open(os.path.join(out_dir, "corpus.json"), "w") as f:
-        json.dump(info, f, indent=1, ensure_ascii=False)
+            plan.append((name, vocaset.sentence_key(sid), pool[k % len(pool)], voice, gains, offset))
+        if roles[si] == "test":
+            sid = 0
+            for lang, lines in CROSS_LANGUAGES.items():
+                for text in lines:
+                    sid += 1
+                    cross_plan.append((name, vocaset.sentence_key(sid), text, dict(voice, language=lang), gains, offset))
+    split = {r: [s["name"] for s in speakers if s["role"] == r] for r in ("train", "val", "test")}
+    total = 2 * (len(plan) + (len(cross_plan) if cross_language else 0))
+    base = {"format": "gdpnet-synthetic-corpus", "version": 1, "seed": seed, "fps": fps}
+    info = _write_corpus(out_dir, plan, templates, loop, fps,
+                         dict(base, language=language, split=split, speakers=speakers), progress, 0, total)
+    if cross_language:
+        test_names = split["test"]
+        langs = {name: {key: voice["language"] for n2, key, _, voice, _, _ in cross_plan if n2 == name}
+                 for name in test_names}
+        _write_corpus(os.path.join(out_dir, "cross_language"), cross_plan,
+                      {n: templates[n] for n in test_names}, loop, fps,
+                      dict(base, language="cross", languages=langs,
+                           split={"train": [], "val": [], "test": test_names},
+                           speakers=[s for s in speakers if s["role"] == "test"]),
+                      progress, 2 * len(plan), total)
     return info

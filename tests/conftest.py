@@ -78,3 +78,9 @@ def trained(data, small_options):
     t.initialize(data)
     t.run(data)
     return t.model()
+
+
+@pytest.fixture(scope="session")
+def shared_dir():
+    """The team's shared folder beside the repository (FLAME data lives under data/flame)."""
+    return os.environ.get("GDPNET_SHARED_DIR", os.path.join(os.path.dirname(ROOT), "shared"))

@@ -44,7 +44,8 @@ def test_read_back_with_the_vocaset_reader(corpus):
 
 def test_deterministic(corpus, tmp_path):
     out, info, head = corpus
-    again = synth.generate(head["vertices"], head["mouth_loop"], str(tmp_path), subjects=4, sentences=4, seed=5)
+    again = synth.generate(head["vertices"], head["mouth_loop"], str(tmp_path), subjects=4, sentences=4, seed=5,
+                           cross_language=False)
     assert again["texts"] == info["texts"]
     a = np.load(os.path.join(out, "data_verts.npy"), mmap_mode="r")
     b = np.load(os.path.join(str(tmp_path), "data_verts.npy"), mmap_mode="r")
@@ -95,3 +96,67 @@ def test_train_on_the_synthetic_corpus(corpus):
                                         pairs_per_batch=32, learning_rate=1e-3)
     assert done and history[-1]["loss"] < history[0]["loss"]
     assert model.num_vertices == len(head["vertices"])
+
+
+def test_lip_opening_amplitude(corpus):
+    """Open vowels open the demo head's lips by about 10-15 mm at their peak (SPEC 5)."""
+    out, info, head = corpus
+    ds = vocaset.VocaSet(out)
+    peaks = []
+    for subj in info["split"]["train"]:
+        rig = gdpnet.MouthRig(ds.templates[subj], head["mouth_loop"])
+        rest = rig.lip_gap(ds.templates[subj])
+        for sent in info["texts"][subj]:
+            v = ds.sentence_vertices(subj, sent)
+            peaks.append(max(rig.lip_gap(x) for x in v) - rest)
+    assert 0.010 <= max(peaks) <= 0.016, f"peak lip opening {max(peaks) * 1e3:.1f} mm"
+    assert np.median(peaks) >= 0.008, f"median peak {np.median(peaks) * 1e3:.1f} mm"
+
+
+# English phonemes (espeak-ng's British English inventory): consonants and vowels.
+ENGLISH = {"p", "b", "t", "d", "k", "ɡ", "f", "v", "θ", "ð", "s", "z", "ʃ", "ʒ", "h", "tʃ", "dʒ", "m", "n", "ŋ",
+           "l", "ɹ", "w", "j", "iː", "ɪ", "ɛ", "a", "ɑː", "ɒ", "ɔː", "ʊ", "uː", "ʌ", "ɜː", "ə",
+           "eɪ", "aɪ", "ɔɪ", "aʊ", "əʊ", "iə", "eə", "ʊə"}  # espeak-ng writes NEAR as iə
+
+
+def test_training_sentences_cover_every_english_phoneme():
+    texts = synth._sentence_pool(np.random.default_rng(0), 15, set(), cover=True)
+    heard = set()
+    for t in texts:
+        heard |= {p[0].replace("ˈ", "").replace("ˌ", "") for p in gdpnet.synthesize(t, variant="m1")["phonemes"]}
+    # espeak-ng writes some vowels with or without length marks depending on context
+    norm = heard | {h.rstrip("ː") for h in heard} | {h + "ː" for h in heard}
+    missing = sorted(p for p in ENGLISH if p not in norm)
+    assert not missing, f"phonemes never spoken: {missing}; heard {sorted(heard)}"
+
+
+def test_cross_language_test_set(corpus):
+    out, info, head = corpus
+    cross = os.path.join(out, "cross_language")
+    meta = json.load(open(os.path.join(cross, "corpus.json")))
+    assert meta["split"]["test"] == info["split"]["test"] and not meta["split"]["train"]
+    langs = {lang for per in meta["languages"].values() for lang in per.values()}
+    assert langs == set(synth.CROSS_LANGUAGES)
+    ds = vocaset.VocaSet(cross)
+    pairs = ds.split_sentences("test")
+    assert len(pairs) == len(info["split"]["test"]) * sum(len(v) for v in synth.CROSS_LANGUAGES.values())
+    subj, sent = pairs[0]
+    v = ds.sentence_vertices(subj, sent)
+    rig = gdpnet.MouthRig(ds.templates[subj], head["mouth_loop"])
+    gaps = np.array([rig.lip_gap(x) for x in v])
+    assert np.ptp(gaps) > 0.005  # the mouth moves while speaking German
+    # same identity shape as in the main corpus
+    assert np.array_equal(ds.templates[subj], vocaset.VocaSet(out).templates[subj])
+
+
+def test_mouth_loop_found_on_meshes(shared_dir):
+    head = gdpnet.demo_head()
+    assert sorted(gdpnet.find_mouth_loop(head["vertices"], head["faces"])) == sorted(head["mouth_loop"])
+    flame = os.path.join(shared_dir, "data", "flame", "FLAME_sample.ply")
+    if not os.path.exists(flame):
+        pytest.skip(f"FLAME sample not found at {flame}")
+    v, f = gdpnet.read_mesh(flame)
+    loop = gdpnet.find_mouth_loop(v, f)
+    assert len(loop) == 32 and abs(v[loop, 1].mean() + 0.048) < 0.002
+    with pytest.raises(ValueError, match="no open mouth"):
+        gdpnet.find_mouth_loop(v[:4], np.array([[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]], np.int32))

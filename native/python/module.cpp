@@ -649,5 +649,21 @@ PYBIND11_MODULE(_native, m) {
              return r.lip_gap(v.data());
            }, py::arg("vertices"), "Vertical lip opening (m) of one frame's vertices (N, 3).")
       .def_property_readonly("lip_region", &rig::MouthRig::lip_region);
+  m.def("boundary_loops", [](const py::object& faces) {
+        CArray<int32_t> f = CArray<int32_t>::ensure(faces);
+        if (!f) throw InvalidArgument("faces must be an integer array (M, 3)");
+        expect_shape(f, "faces", {-1, 3});
+        return rig::boundary_loops(Eigen::Map<const MatR<int32_t>>(f.data(), f.shape(0), 3));
+      }, py::arg("faces"), "Boundary loops (lists of vertex indices in walking order), largest first.");
+  m.def("find_mouth_loop", [](const py::object& vertices, const py::object& faces) {
+        CArray<float> v = CArray<float>::ensure(vertices);
+        CArray<int32_t> f = CArray<int32_t>::ensure(faces);
+        if (!v || !f) throw InvalidArgument("vertices and faces must be numeric arrays");
+        expect_shape(v, "vertices", {-1, 3});
+        expect_shape(f, "faces", {-1, 3});
+        return rig::find_mouth_loop(MatR<float>(CMapR<float>(v.data(), v.shape(0), 3)),
+                                    Eigen::Map<const MatR<int32_t>>(f.data(), f.shape(0), 3));
+      }, py::arg("vertices"), py::arg("faces"),
+      "The mouth's boundary loop of a y-up, +z-facing head (vertex indices); ValueError when there is none.");
   m.def("max_threads", [] { return omp_get_max_threads(); }, "OpenMP threads used by default.");
 }

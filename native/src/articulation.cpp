@@ -44,6 +44,12 @@ const std::map<std::string, Target>& table() {
       {"ɡ", {0.25f, 0.0f, 0.0f, 0.10f, 0, 0}},  {"ŋ", {0.20f, 0.0f, 0.0f, 0.10f, 0, 0}},
       {"x", {0.25f, 0.0f, 0.0f, 0.10f, 0, 0}},  {"ç", {0.15f, 0.0f, 0.0f, 0.5f, 0, 0}},
       {"h", {0.35f, 0.0f, 0.0f, 0.0f, 0, 0}},   {"ʔ", {0.20f, 0.0f, 0.0f, 0.0f, 0, 0}},
+      // other languages' consonants (cross-language test set)
+      {"ʁ", {0.25f, 0.20f, 0.15f, 0.0f, 0, 0}},  {"ʀ", {0.25f, 0.20f, 0.15f, 0.0f, 0, 0}},
+      {"ɲ", {0.15f, 0.0f, 0.0f, 0.40f, 0, 0}},  {"ʎ", {0.20f, 0.0f, 0.0f, 0.40f, 0, 0}},
+      {"β", {0.10f, 0.0f, 0.0f, 0.0f, 0.6f, 0}}, {"ɣ", {0.25f, 0.0f, 0.0f, 0.10f, 0, 0}},
+      {"ɥ", {0.15f, 0.90f, 0.70f, 0.0f, 0, 0}},  {"ʝ", {0.15f, 0.0f, 0.0f, 0.55f, 0, 0}},
+      {"χ", {0.25f, 0.0f, 0.0f, 0.10f, 0, 0}},
       // pauses
       {"_", {0, 0, 0, 0, 0, 0}},
   };
@@ -55,9 +61,9 @@ const Target kRest{0.05f, 0, 0, 0, 0, 0};
 // UTF-8 length of the code point starting at byte c.
 size_t utf8_len(unsigned char c) { return c < 0x80 ? 1 : c < 0xE0 ? 2 : c < 0xF0 ? 3 : 4; }
 
-// Drops length, tie and diacritic marks espeak-ng may attach (ː ˑ ̃ ʲ ˞ ̩ and the tie bar).
+// Drops length, tie and diacritic marks espeak-ng may attach (ː ˑ ̃ ʲ ˞ ̩ ʰ ʷ -, the tie bar).
 std::string strip_marks(const std::string& s) {
-  static const char* marks[] = {"ː", "ˑ", "\u0303", "ʲ", "˞", "\u0329", "\u0361", "\u035C", "ʰ", "ʷ"};
+  static const char* marks[] = {"ː", "ˑ", "\u0303", "ʲ", "˞", "\u0329", "\u0361", "\u035C", "ʰ", "ʷ", "-"};
   std::string out = s;
   for (const char* m : marks)
     for (size_t p; (p = out.find(m)) != std::string::npos;) out.erase(p, std::strlen(m));

@@ -2,6 +2,8 @@
 
 #include <algorithm>
 #include <cmath>
+#include <map>
+#include <unordered_map>
 
 namespace gdpnet::rig {
 
@@ -54,6 +56,33 @@ MouthRig::MouthRig(const MatR<float>& V, const std::vector<int32_t>& loop, const
                                 std::pow(std::min(0.0, p.z()) / (cfg.jaw_falloff * 2.2 * hw), 2));
     w_jaw_[size_t(i)] = float(below * below * (3 - 2 * below) * falloff(rj));
   }
+  // Closure brings the lips together: each moves by half the template's gap at the centre
+  // (0.5 to 12 mm: a closed template still presses; FLAME's inner-lip gap is 17 mm).
+  // The lip weight at the loop is below 1 where the loop is tall (FLAME), so divide by
+  // its centre-weighted mean there.
+  const double rest = lip_gap(V.data());
+  double wsum = 0, wref = 0;
+  for (int32_t i : loop) {
+    const double dx = (V(i, 0) - centre_.x()) / half_width_;
+    const double k = std::max(0.0, 1 - dx * dx);
+    wref += k * w_lip_[size_t(i)];
+    wsum += k;
+  }
+  wref = wsum > 0 ? wref / wsum : 1.0;
+  require(wref > 0.05, "mouth rig: the lip weights vanish on the mouth loop");
+  close_each_m_ = std::clamp(0.5 * rest / wref, 0.0005, 0.012);
+  // Calibrate the jaw: the lower lip sits partly inside the jaw's soft falloff, so the
+  // geometric angle opens it less than asked. Two secant steps on lip_gap(jaw = 1).
+  const double pivot_reach = (Eigen::Vector3d(0, 0.02, -0.09)).norm();
+  jaw_gain_ = cfg.jaw_max_opening_m / pivot_reach;
+  articulation::Target open{};
+  open[articulation::kJaw] = 1.f;
+  for (int it = 0; it < 3; ++it) {
+    const MatR<float> v = V + displacement(open);
+    const double got = lip_gap(v.data()) - rest;
+    require(got > 1e-5, "mouth rig: opening the jaw does not open the mouth loop (is the loop the mouth?)");
+    jaw_gain_ *= cfg.jaw_max_opening_m / got;
+  }
 }
 
 MatR<float> MouthRig::displacement(const articulation::Target& a) const {
@@ -63,8 +92,7 @@ MatR<float> MouthRig::displacement(const articulation::Target& a) const {
   // Jaw: rotation about a transverse (x) axis 9 cm behind and 2 cm above the mouth; the
   // angle gives the configured opening at the lower lip. Closure holds the lips shut.
   const Eigen::Vector3d pivot = centre_ + Eigen::Vector3d(0, 0.02, -0.09);
-  const double reach = (centre_ - pivot).norm();
-  const double angle = double(a[kJaw]) * cfg_.jaw_max_opening_m / reach;
+  const double angle = double(a[kJaw]) * jaw_gain_;
   const double c = std::cos(angle), s = std::sin(angle);
   for (int64_t i = 0; i < n; ++i) {
     const Eigen::Vector3d p = V_.row(i).cast<double>().transpose();
@@ -77,8 +105,8 @@ MatR<float> MouthRig::displacement(const articulation::Target& a) const {
     const double dx = p.x() - centre_.x();
     v.x() += wl * dx * (-cfg_.round_fraction * a[kRound] + cfg_.spread_fraction * a[kSpread]);
     v.z() += wl * (cfg_.protrusion_m * a[kProtrude] - 0.25 * cfg_.protrusion_m * a[kSpread]);
-    // closure presses both lips towards the mouth line (1.5 mm each)
-    v.y() -= wl * side * 0.0015 * a[kClose];
+    // closure presses both lips towards the mouth line (they meet at the centre)
+    v.y() -= wl * side * close_each_m_ * a[kClose];
     if (side < 0) {  // lower lip tucked under the upper teeth
       v.y() += wl * cfg_.tuck_up_m * a[kTuck];
       v.z() -= wl * cfg_.tuck_back_m * a[kTuck];
@@ -117,6 +145,74 @@ std::vector<int32_t> MouthRig::lip_region() const {
   for (size_t i = 0; i < w_lip_.size(); ++i)
     if (w_lip_[i] > 0.5f) out.push_back(int32_t(i));
   return out;
+}
+
+std::vector<std::vector<int32_t>> boundary_loops(const MatR<int32_t>& F) {
+  std::map<std::pair<int32_t, int32_t>, int> uses;
+  for (int64_t f = 0; f < F.rows(); ++f)
+    for (int k = 0; k < 3; ++k) {
+      const int32_t a = F(f, k), b = F(f, (k + 1) % 3);
+      uses[{std::min(a, b), std::max(a, b)}]++;
+    }
+  std::unordered_map<int32_t, std::vector<int32_t>> next;
+  for (const auto& [e, n] : uses)
+    if (n == 1) {
+      next[e.first].push_back(e.second);
+      next[e.second].push_back(e.first);
+    }
+  std::vector<std::vector<int32_t>> loops;
+  std::unordered_map<int32_t, bool> seen;
+  std::vector<int32_t> starts;
+  for (const auto& kv : next) starts.push_back(kv.first);
+  std::sort(starts.begin(), starts.end());  // deterministic order
+  for (int32_t s : starts) {
+    if (seen[s]) continue;
+    std::vector<int32_t> loop;
+    for (int32_t v = s; v >= 0 && !seen[v];) {  // walk along unvisited neighbours
+      seen[v] = true;
+      loop.push_back(v);
+      int32_t nv = -1;
+      for (int32_t w : next[v])
+        if (!seen[w]) { nv = w; break; }
+      v = nv;
+    }
+    loops.push_back(std::move(loop));
+  }
+  std::stable_sort(loops.begin(), loops.end(), [](const auto& a, const auto& b) { return a.size() > b.size(); });
+  return loops;
+}
+
+std::vector<int32_t> find_mouth_loop(const MatR<float>& V, const MatR<int32_t>& F) {
+  require(V.cols() == 3 && V.rows() > 0, "find_mouth_loop: vertices must be #V by 3");
+  require(F.cols() == 3, "find_mouth_loop: faces must be #F by 3");
+  for (int64_t i = 0; i < F.size(); ++i)
+    require(F.data()[i] >= 0 && F.data()[i] < V.rows(), "find_mouth_loop: a face index is out of range");
+  const auto loops = boundary_loops(F);
+  const Eigen::RowVector3f lo = V.colwise().minCoeff(), hi = V.colwise().maxCoeff();
+  const double extent = (hi - lo).maxCoeff();
+  const double mean_z = V.col(2).cast<double>().mean();
+  const std::vector<int32_t>* best = nullptr;
+  double best_z = -1e300;
+  for (const auto& loop : loops) {
+    if (loop.size() < 6) continue;
+    Eigen::Vector3d c = Eigen::Vector3d::Zero(), mn = Eigen::Vector3d::Constant(1e300), mx = -mn;
+    for (int32_t i : loop) {
+      const Eigen::Vector3d p = V.row(i).cast<double>().transpose();
+      c += p;
+      mn = mn.cwiseMin(p);
+      mx = mx.cwiseMax(p);
+    }
+    c /= double(loop.size());
+    const Eigen::Vector3d w = mx - mn;
+    if (w.x() > 1.5 * w.y() && w.x() < 0.45 * extent && c.z() > mean_z && c.z() > best_z) {
+      best = &loop;
+      best_z = c.z();
+    }
+  }
+  require(best != nullptr, "find_mouth_loop: no open mouth found among the mesh's " + std::to_string(loops.size()) +
+                               " boundary loop(s): the mouth must be an open boundary loop, wider than tall, "
+                               "at the front (+z) of a y-up head; pass the loop's vertex indices explicitly");
+  return *best;
 }
 
 }  // namespace gdpnet::rig

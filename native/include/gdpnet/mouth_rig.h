@@ -18,7 +18,9 @@
 namespace gdpnet::rig {
 
 struct RigConfig {
-  double jaw_max_opening_m = 0.013;  ///< lip gap added at jaw = 1 (10-15 mm on a FLAME head)
+  /// Lip gap added at jaw = 1, measured by lip_gap() (10-15 mm on a FLAME head). The rig
+  /// calibrates the jaw angle on the template so that this holds.
+  double jaw_max_opening_m = 0.015;
   double protrusion_m = 0.007;
   double round_fraction = 0.35;      ///< share of the mouth half-width removed at round = 1
   double spread_fraction = 0.18;     ///< share added at spread = 1
@@ -26,6 +28,18 @@ struct RigConfig {
   double lip_falloff = 1.1;          ///< lip influence radius, in mouth half-widths
   double jaw_falloff = 1.6;          ///< lower-face influence radius, in mouth widths
 };
+
+/// Boundary loops of a triangle mesh: edges used by exactly one face, grouped into
+/// connected chains, each in walking order. F  #F by 3. Loops are sorted by size
+/// (largest first). A boundary vertex shared by two loops ends up in the first one walked.
+std::vector<std::vector<int32_t>> boundary_loops(const MatR<int32_t>& F);
+
+/// The mouth's boundary loop of a head (y up, face towards +z): among the boundary loops
+/// with 6+ vertices, those wider (x) than 1.5x their height (y), narrower than 45% of the
+/// head's largest extent and in front of the mean z; the most frontal one wins. Works on
+/// FLAME (32 vertices) and the demo head (22). Throws InvalidArgument naming how many
+/// loops were seen when none qualifies (a closed mouth, or a mesh that is not a head).
+std::vector<int32_t> find_mouth_loop(const MatR<float>& V, const MatR<int32_t>& F);
 
 /// Rig data derived from a template and its mouth loop.
 class MouthRig {
@@ -54,6 +68,8 @@ class MouthRig {
   RigConfig cfg_;
   Eigen::Vector3d centre_;
   double half_width_ = 0;
+  double jaw_gain_ = 1;   // jaw angle per unit of the jaw channel, calibrated (radians)
+  double close_each_m_ = 0.0015;  // how far closure moves each lip: half the rest gap
   std::vector<int32_t> upper_, lower_;
   std::vector<float> w_lip_, w_jaw_, side_;  // per vertex: lip weight, lower-face weight, +1 upper / -1 lower
 };
