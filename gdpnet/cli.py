@@ -65,6 +65,42 @@ def _cmd_synth(args) -> int:
     return 0
 
 
+def _cmd_predict(args) -> int:
+    """Vertices (F, N, 3) of a clip at --fps (default: the model's rate), as in a bake."""
+    import numpy as np
+
+    from . import bake
+    from ._native import Cancelled, read_mesh
+
+    try:
+        model = bake.load_model(args.model)
+        try:
+            template, _ = read_mesh(args.template)
+        except ValueError as exc:
+            raise bake.BakeError(str(exc)) from exc
+        fps = float(model.fps) if args.fps is None else args.fps
+        if not fps > 0:
+            raise bake.BakeError(f"--fps must be positive, got {args.fps}")
+
+        def progress(done, total):
+            print(f"\rpredict: {done}/{total} frames", end="", file=sys.stderr, flush=True)
+
+        plan = bake.plan_bake(model, template, audio=args.audio, features=args.features,
+                              subject=args.subject, sentence=args.sentence, style=args.style,
+                              scene_fps=fps, mode="per-frame", progress=progress)
+        print(file=sys.stderr)
+        verts = plan.frame_vertices()
+        np.save(args.out, verts)
+    except (ValueError, OSError) as exc:  # BakeError and FormatError are ValueErrors
+        print(f"gdpnet predict: error: {exc}", file=sys.stderr)
+        return 2
+    except (Cancelled, KeyboardInterrupt):
+        print("gdpnet predict: cancelled", file=sys.stderr)
+        return 130
+    print(f"{args.out}: {verts.shape[0]} frames of {verts.shape[1]} vertices at {fps:g} fps")
+    return 0
+
+
 def _cmd_bench(args) -> int:
     from . import bench
 
@@ -118,6 +154,27 @@ def build_parser() -> argparse.ArgumentParser:
     y.add_argument("--no-cross-language", action="store_true",
                    help="skip OUT/cross_language (the test speakers reading German, French and Spanish)")
     y.set_defaults(func=_cmd_synth)
+
+    pr = sub.add_parser("predict", help="predicted vertices of a clip as an (F, N, 3) .npy",
+                        description="Predicts the animation of a template mesh for an audio file "
+                                    "(native features) or a feature file (.npy windows, VOCA .pkl), "
+                                    "resampled to --fps like a Blender bake (gdpnet/bake.py). "
+                                    "Errors exit with status 2.")
+    pr.add_argument("--model", required=True, help="model file (.safetensors)")
+    src = pr.add_mutually_exclusive_group(required=True)
+    src.add_argument("--audio", help="audio file (WAV, FLAC, OGG)")
+    src.add_argument("--features", help="feature windows (.npy) or VOCA processed_audio_deepspeech.pkl")
+    pr.add_argument("--subject", help="subject in a .pkl feature file")
+    pr.add_argument("--sentence", help="sentence in a .pkl feature file")
+    pr.add_argument("--template", required=True, help="template mesh (PLY/OBJ) in the model's topology")
+    pr.add_argument("--out", required=True, help="output .npy path")
+    pr.add_argument("--style", help="identity name or index, or a mix 'name=w,name=w' (default: first)")
+    pr.add_argument("--fps", type=float, help="output frame rate (default: the model's)")
+    pr.set_defaults(func=_cmd_predict)
+
+    from . import experiment
+
+    experiment.add_parsers(sub)
 
     i = sub.add_parser("info", help="print a model file's configuration and metadata")
     i.add_argument("model", help="model file (.safetensors)")

@@ -1,0 +1,407 @@
+"""Planning a Blender bake without Blender (SPEC section 6).
+
+This module holds everything of a bake that does not need ``bpy``: reading and
+validating the inputs, predicting the coefficients, resampling them to the scene's
+frame rate and laying out the data the add-on writes (``addon/gdpnet_blender`` is the
+thin ``bpy`` layer on top). It is tested with plain pytest (tests/test_bake.py).
+
+Time. Model frame ``i`` is at ``i / model_fps`` seconds after the start of the audio;
+scene frame ``start_frame + j`` is at ``j / scene_fps`` (``scene_fps`` = the scene's
+``fps / fps_base``). A clip of ``F`` model frames lasts ``F / model_fps`` seconds and
+becomes ``J = round(F / model_fps * scene_fps)`` scene frames (at least 1). Coefficients
+are resampled by linear interpolation in time, holding the first and last values at
+the edges. Because the network's last layer is linear (vertices = template + bias +
+basis @ c), interpolating the coefficients gives exactly the linear interpolation of
+the predicted vertices: at the model's own rate the bake reproduces the prediction.
+
+Basis mode. One shape key per column k of the basis holds ``template + basis[:, k] * s_k``,
+one "offset" key holds ``template + bias`` (always at value 1) and the F-curve of column
+k holds ``c_tk / s_k``. The scale ``s_k`` is the largest ``|c_tk|`` of the clip, so every
+key value lies in [-1, 1] (Blender clamps shape key values to their slider range, at most
+[-10, 10]); the sliders are set to [-1, 1].
+
+Per-frame mode. One shape key per scene frame holding that frame's vertices, keyed to 1 on
+its frame and 0 on the frames either side (linear interpolation).
+"""
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass, field
+from typing import Callable, Optional, Sequence, Union
+
+import numpy as np
+
+from ._native import NATIVE_FEATURE_TYPE, FormatError, Model, audio_features
+from . import deepspeech
+
+__all__ = [
+    "AUDIO_EXTENSIONS", "FEATURE_EXTENSIONS", "MODES", "KEY_PREFIX", "BakeError", "BakePlan",
+    "FeatureInput", "load_model", "load_features", "check_template", "resolve_style",
+    "scene_frame_count", "resample", "plan_bake", "keyframe_co", "parse_fps", "BLENDER_FRAME_LIMIT",
+]
+
+AUDIO_EXTENSIONS = (".wav", ".flac", ".ogg", ".oga")
+FEATURE_EXTENSIONS = (".npy", ".pkl")
+MODES = ("per-frame", "basis")
+KEY_PREFIX = "gdpnet:"
+BLENDER_FRAME_LIMIT = 1048574  # MAXFRAME of Blender 3.x/4.x
+DEEPSPEECH = "deepspeech"
+
+Progress = Optional[Callable[[int, int], None]]
+Cancel = Optional[Callable[[], bool]]
+
+
+class BakeError(ValueError):
+    """An input the bake refuses; the message is meant for the user as it is."""
+
+
+# --- inputs -----------------------------------------------------------------------------
+
+def _name(path: str) -> str:
+    return os.path.basename(os.fspath(path))
+
+
+def _existing_file(path, what: str) -> str:
+    if path is None or os.fspath(path) == "":
+        raise BakeError(f"no {what} given")
+    path = os.fspath(path)
+    if not os.path.exists(path):
+        raise BakeError(f"{what} {path} does not exist")
+    if not os.path.isfile(path):
+        raise BakeError(f"{what} {path} is not a file")
+    return path
+
+
+def load_model(path) -> Model:
+    """Loads a model file; a missing or damaged file raises BakeError naming it."""
+    path = _existing_file(path, "model file")
+    try:
+        return Model.load(path)
+    except FormatError as exc:
+        raise BakeError(f"model file {path} cannot be used: {exc}") from exc
+
+
+def _family(feature_type: str) -> str:
+    if feature_type.startswith(DEEPSPEECH):
+        return DEEPSPEECH
+    if feature_type == NATIVE_FEATURE_TYPE:
+        return NATIVE_FEATURE_TYPE
+    return feature_type
+
+
+def _describe(feature_type: Optional[str], dim: int) -> str:
+    return f"'{feature_type}' ({dim} features)" if feature_type else f"{dim} features of an unknown type"
+
+
+@dataclass
+class FeatureInput:
+    """Windows (F, 16, D) float32 at the model's frame rate and where they came from."""
+    windows: np.ndarray
+    feature_type: Optional[str]   # None: a .npy whose type cannot be told from its shape
+    source: str                   # the audio or feature file
+    audio: Optional[str]          # the audio file (for a sound strip), if the input was audio
+
+
+def _check_feature_type(model: Model, found: Optional[str], dim: int, source: str) -> None:
+    want, want_dim = model.feature_type, model.config.feature_dim
+    known = (DEEPSPEECH, NATIVE_FEATURE_TYPE)
+    if found is not None and _family(want) in known and _family(found) != _family(want):
+        raise BakeError(f"{_name(source)} holds {_describe(found, dim)} but the model expects "
+                        f"{_describe(want, want_dim)}")
+    if dim != want_dim:
+        raise BakeError(f"{_name(source)} holds {_describe(found, dim)} but the model expects "
+                        f"{_describe(want, want_dim)}")
+
+
+def load_features(model: Model, audio=None, features=None, subject: Optional[str] = None,
+                  sentence: Optional[str] = None) -> FeatureInput:
+    """Reads the speech input: an audio file (WAV/FLAC/OGG, native features computed at the
+    model's frame rate) or a feature file (.npy windows (F, 16, D); VOCA's DeepSpeech
+    ``.pkl``, where ``subject``/``sentence`` pick the clip and may be left out when the file
+    holds exactly one). The feature type must be the model's; raises BakeError otherwise."""
+    if (audio is None or audio == "") == (features is None or features == ""):
+        raise BakeError("give either an audio file or a feature file (exactly one)")
+    if audio:
+        path = _existing_file(audio, "audio file")
+        if _family(model.feature_type) != NATIVE_FEATURE_TYPE:
+            raise BakeError(f"the model expects {_describe(model.feature_type, model.config.feature_dim)}, "
+                            f"which cannot be computed from audio here; give a feature file (.npy, or "
+                            f"VOCA's .pkl) instead of {_name(path)}")
+        try:
+            windows = audio_features(path, fps=float(model.fps))
+        except ValueError as exc:
+            raise BakeError(str(exc)) from exc
+        if windows.shape[0] == 0:
+            raise BakeError(f"{_name(path)}: the audio is too short for one frame")
+        return FeatureInput(windows, NATIVE_FEATURE_TYPE, path, path)
+
+    path = _existing_file(features, "feature file")
+    ext = os.path.splitext(path)[1].lower()
+    if ext == ".pkl":
+        try:
+            data = deepspeech.load_windows_pkl(path) if subject is None else None
+            if subject is None:
+                clips = [(s, q) for s, sd in data.items() for q in sd]
+                if len(clips) != 1:
+                    raise BakeError(f"{_name(path)} holds {len(clips)} clips; choose one with a subject "
+                                    f"and a sentence (subjects: {', '.join(sorted(map(str, data))[:8])})")
+                (subject, sentence), = clips
+                arr = data[subject][sentence]
+            elif sentence is None:
+                sd = deepspeech.load_windows_pkl(path, subject)
+                if len(sd) != 1:
+                    raise BakeError(f"{_name(path)}: subject '{subject}' has {len(sd)} sentences; choose one "
+                                    f"({', '.join(sorted(map(str, sd))[:8])})")
+                arr, = sd.values()
+            else:
+                arr = deepspeech.load_windows_pkl(path, subject, sentence)
+        except BakeError:
+            raise
+        except ValueError as exc:
+            raise BakeError(str(exc)) from exc
+        _check_feature_type(model, DEEPSPEECH, arr.shape[2], path)
+        return FeatureInput(arr, DEEPSPEECH, path, None)
+    if ext != ".npy":
+        hint = " (an audio file? give it as audio)" if ext in AUDIO_EXTENSIONS else ""
+        raise BakeError(f"{_name(path)}: feature files are .npy or .pkl{hint}")
+    try:
+        raw = np.load(path, allow_pickle=False, mmap_mode="r")
+    except Exception as exc:  # numpy raises several types for damaged files
+        raise BakeError(f"{_name(path)}: not a readable .npy array ({exc})") from exc
+    dim = raw.shape[2] if raw.ndim == 3 else -1
+    found = {deepspeech.NUM_CHARS: DEEPSPEECH, 40: NATIVE_FEATURE_TYPE}.get(dim)
+    if raw.ndim != 3 or raw.shape[1] != model.config.window:
+        raise BakeError(f"{_name(path)}: windows have shape {tuple(raw.shape)}, expected "
+                        f"(F, {model.config.window}, {model.config.feature_dim})")
+    _check_feature_type(model, found, dim, path)
+    try:
+        arr = deepspeech.check_windows(raw, _name(path), feature_dim=dim)
+    except ValueError as exc:
+        raise BakeError(str(exc)) from exc
+    return FeatureInput(arr, found if found else model.feature_type, path, None)
+
+
+def check_template(model: Model, template) -> np.ndarray:
+    """(N, 3) float32 rest shape; refuses a vertex count other than the model's."""
+    t = np.asarray(template, dtype=np.float32)
+    if t.ndim != 2 or t.shape[1] != 3:
+        raise BakeError(f"the template must be (N, 3) vertex positions, got shape {t.shape}")
+    if t.shape[0] != model.num_vertices:
+        raise BakeError(f"the mesh has {t.shape[0]} vertices but the model expects {model.num_vertices} "
+                        f"(the mesh must have the model's topology: same vertex count and order)")
+    if not np.isfinite(t).all():
+        raise BakeError("the mesh has non-finite vertex positions")
+    return np.ascontiguousarray(t)
+
+
+Style = Union[None, int, str, dict, Sequence[float], np.ndarray]
+
+
+def resolve_style(model: Model, style: Style) -> np.ndarray:
+    """Style weights (S,) summing to 1 for: None (the first identity), an index, a name,
+    a mix written "name=w, name=w", a dict name -> weight, or S weights."""
+    names = list(model.identity_names)
+    if isinstance(style, str) and "=" in style:
+        mix = {}
+        for part in style.split(","):
+            if not part.strip():
+                continue
+            name, sep, w = part.rpartition("=")
+            try:
+                mix[name.strip()] = float(w)
+            except ValueError:
+                raise BakeError(f"style mix '{style}': '{part.strip()}' is not name=weight") from None
+        style = mix
+    if isinstance(style, dict):
+        w = np.zeros(len(names), np.float32)
+        for name, value in style.items():
+            if name not in names:
+                raise BakeError(f"style '{name}' is not one of the model's identities ({', '.join(names)})")
+            w[names.index(name)] = float(value)
+        style = w
+    if isinstance(style, str) and style.strip().lstrip("-").isdigit() and style not in names:
+        style = int(style)
+    try:
+        return np.asarray(model.style(style), np.float32)
+    except (ValueError, TypeError) as exc:
+        raise BakeError(f"style {style!r}: {exc} (identities: {', '.join(names)})") from exc
+
+
+def parse_fps(value) -> tuple[int, float]:
+    """A frame rate ("25", "29.97", "30000/1001", 23.976) as Blender's (fps, fps_base)."""
+    text = str(value).strip()
+    try:
+        if "/" in text:
+            num, den = text.split("/", 1)
+            rate = float(num) / float(den)
+        else:
+            rate = float(text)
+    except (ValueError, ZeroDivisionError):
+        raise BakeError(f"frame rate '{value}' is not a number or a fraction like 30000/1001") from None
+    if not math.isfinite(rate) or not 1.0 <= rate <= 32767.0:
+        raise BakeError(f"frame rate {value} is out of range (1 .. 32767)")
+    fps = max(1, int(round(rate)))
+    return fps, fps / rate
+
+
+# --- time -------------------------------------------------------------------------------
+
+def scene_frame_count(model_frames: int, model_fps: float, scene_fps: float) -> int:
+    """Scene frames for ``model_frames`` at ``model_fps``: round(duration * scene_fps), >= 1."""
+    if model_frames <= 0:
+        return 0
+    return max(1, int(math.floor(model_frames / float(model_fps) * float(scene_fps) + 0.5)))
+
+
+def resample(values, model_fps: float, scene_fps: float, frames: Optional[int] = None) -> np.ndarray:
+    """Linear resampling in time of (F, ...) values at ``model_fps`` to ``frames`` values at
+    ``scene_fps`` (default: scene_frame_count), holding the edge values. float32 out."""
+    v = np.asarray(values)
+    f = v.shape[0]
+    if frames is None:
+        frames = scene_frame_count(f, model_fps, scene_fps)
+    if f == 0 or frames == 0:
+        return np.zeros((frames,) + v.shape[1:], np.float32)
+    x = np.arange(frames, dtype=np.float64) * (float(model_fps) / float(scene_fps))
+    i0 = np.clip(np.floor(x).astype(np.int64), 0, f - 1)
+    i1 = np.minimum(i0 + 1, f - 1)
+    w = np.clip(x - i0, 0.0, 1.0).reshape((-1,) + (1,) * (v.ndim - 1))
+    if model_fps == scene_fps:
+        return np.ascontiguousarray(v[i0], dtype=np.float32)
+    out = v[i0].astype(np.float64) * (1.0 - w) + v[i1].astype(np.float64) * w
+    return out.astype(np.float32)
+
+
+def keyframe_co(frames, values) -> np.ndarray:
+    """Interleaved (frame, value) float32 pairs, the layout of keyframe_points' 'co'."""
+    co = np.empty((len(frames), 2), np.float32)
+    co[:, 0] = frames
+    co[:, 1] = values
+    return co.reshape(-1)
+
+
+# --- the plan ---------------------------------------------------------------------------
+
+@dataclass
+class BakePlan:
+    """What one bake writes; vertex arrays in the template's coordinates (metres).
+
+    coefficients  (J, K) c of each scene frame
+    template      (N, 3) rest shape
+    basis         (3N, K), bias (3N,): vertices_j = template + bias + basis @ c_j
+    """
+    mode: str
+    start_frame: int
+    scene_fps: float
+    model_fps: float
+    model_frames: int
+    coefficients: np.ndarray
+    template: np.ndarray
+    basis: np.ndarray
+    bias: np.ndarray
+    style: np.ndarray
+    model_path: str = ""
+    source: str = ""
+    audio: Optional[str] = None
+    feature_type: str = ""
+    identity_names: list = field(default_factory=list)
+    _scales: Optional[np.ndarray] = field(default=None, repr=False, compare=False)
+
+    @property
+    def num_frames(self) -> int:
+        return int(self.coefficients.shape[0])
+
+    @property
+    def num_vertices(self) -> int:
+        return int(self.template.shape[0])
+
+    @property
+    def end_frame(self) -> int:
+        """The last baked scene frame."""
+        return self.start_frame + self.num_frames - 1
+
+    @property
+    def duration_s(self) -> float:
+        return self.model_frames / self.model_fps
+
+    def frames(self) -> np.ndarray:
+        """(J,) scene frame numbers."""
+        return self.start_frame + np.arange(self.num_frames, dtype=np.float64)
+
+    def frame_vertices(self, j0: int = 0, j1: Optional[int] = None) -> np.ndarray:
+        """(j1 - j0, N, 3) float32 vertices of scene frames j0 .. j1-1 (relative to the start)."""
+        j1 = self.num_frames if j1 is None else j1
+        disp = self.coefficients[j0:j1] @ self.basis.T  # (n, 3N)
+        disp += self.bias
+        return (disp.reshape(-1, self.num_vertices, 3) + self.template).astype(np.float32, copy=False)
+
+    def scales(self) -> np.ndarray:
+        """(K,) column scales s_k = max_j |c_jk| (1 where a column is unused)."""
+        if self._scales is None:
+            s = np.abs(self.coefficients).max(axis=0).astype(np.float64) if self.num_frames else \
+                np.ones(self.basis.shape[1])
+            s[~(s > 0)] = 1.0
+            self._scales = s
+        return self._scales.copy()
+
+    def key_values(self) -> np.ndarray:
+        """(J, K) float32 F-curve values c_jk / s_k, all in [-1, 1]."""
+        v = self.coefficients.astype(np.float64) / self.scales()
+        return np.clip(v, -1.0, 1.0).astype(np.float32)
+
+    def offset_key(self) -> np.ndarray:
+        """(N, 3) float32 absolute positions of the offset key: template + bias."""
+        return (self.template + self.bias.reshape(-1, 3)).astype(np.float32)
+
+    def column_keys(self) -> np.ndarray:
+        """(K, N, 3) float32 absolute positions of the column keys: template + basis[:, k] * s_k."""
+        cols = (self.basis.astype(np.float64) * self.scales()).T  # (K, 3N)
+        return (cols.reshape(-1, self.num_vertices, 3) + self.template).astype(np.float32)
+
+    def summary(self) -> dict:
+        """A JSON-friendly record of the bake (stored with it in Blender)."""
+        return {
+            "mode": self.mode, "start_frame": self.start_frame, "frames": self.num_frames,
+            "scene_fps": self.scene_fps, "model_fps": self.model_fps, "model": self.model_path,
+            "source": self.source, "audio": self.audio, "feature_type": self.feature_type,
+            "style": {n: float(w) for n, w in zip(self.identity_names, self.style) if w != 0},
+        }
+
+
+def plan_bake(model, template, *, audio=None, features=None, subject: Optional[str] = None,
+              sentence: Optional[str] = None, style: Style = None, scene_fps: float = 24.0,
+              start_frame: int = 1, mode: str = "basis", threads: int = 0,
+              progress: Progress = None, cancel: Cancel = None) -> BakePlan:
+    """Validates every input, then predicts and resamples; nothing is written anywhere.
+
+    model     a Model or the path of a model file
+    template  (N, 3) rest shape of the mesh (its vertex order must be the model's)
+    progress  progress(done, total) in predicted model frames; cancel() -> True stops with
+              gdpnet.Cancelled. Raises BakeError for any input the bake refuses.
+    """
+    if mode not in MODES:
+        raise BakeError(f"bake mode '{mode}' is not one of {', '.join(MODES)}")
+    if not (isinstance(scene_fps, (int, float)) and math.isfinite(scene_fps) and scene_fps > 0):
+        raise BakeError(f"scene frame rate {scene_fps!r} must be a positive number")
+    if int(start_frame) != start_frame or abs(int(start_frame)) > BLENDER_FRAME_LIMIT:
+        raise BakeError(f"start frame {start_frame!r} must be a whole number within "
+                        f"+-{BLENDER_FRAME_LIMIT}")
+    model_path = ""
+    if not isinstance(model, Model):
+        model_path = os.fspath(model) if model is not None else ""
+        model = load_model(model)
+    tmpl = check_template(model, template)
+    weights = resolve_style(model, style)
+    inp = load_features(model, audio=audio, features=features, subject=subject, sentence=sentence)
+    coeffs = model.predict_coefficients(inp.windows, style=weights, threads=threads,
+                                        progress=progress, cancel=cancel)
+    frames = scene_frame_count(coeffs.shape[0], model.fps, scene_fps)
+    if int(start_frame) + frames - 1 > BLENDER_FRAME_LIMIT:
+        raise BakeError(f"the bake would end after Blender's last frame {BLENDER_FRAME_LIMIT}")
+    return BakePlan(
+        mode=mode, start_frame=int(start_frame), scene_fps=float(scene_fps), model_fps=float(model.fps),
+        model_frames=int(coeffs.shape[0]), coefficients=resample(coeffs, model.fps, scene_fps, frames),
+        template=tmpl, basis=model.basis, bias=model.bias, style=weights, model_path=model_path,
+        source=inp.source, audio=inp.audio, feature_type=inp.feature_type or "",
+        identity_names=list(model.identity_names))
