@@ -101,6 +101,15 @@ def _cmd_predict(args) -> int:
     return 0
 
 
+def _cmd_speak(args) -> int:
+    from . import synth
+
+    info = synth.speak(args.text, args.out, language=args.language, variant=args.voice,
+                       rate_wpm=args.rate, pitch=args.pitch)
+    print(f"{args.out}: {info['seconds']:.2f} s at {info['sample_rate']} Hz, {info['phonemes']} phonemes")
+    return 0
+
+
 def _cmd_bench(args) -> int:
     from . import bench
 
@@ -175,6 +184,15 @@ def build_parser() -> argparse.ArgumentParser:
     from . import experiment
 
     experiment.add_parsers(sub)
+
+    sp = sub.add_parser("speak", help="synthesise a sentence with espeak-ng into a WAV file")
+    sp.add_argument("text")
+    sp.add_argument("--out", required=True, help="output .wav (16-bit mono)")
+    sp.add_argument("--language", default="en")
+    sp.add_argument("--voice", default="m1", help="espeak-ng variant (m1-m7, f1-f5, ...)")
+    sp.add_argument("--rate", type=int, default=160, help="words per minute")
+    sp.add_argument("--pitch", type=int, default=50, help="0-99")
+    sp.set_defaults(func=_cmd_speak)
 
     i = sub.add_parser("info", help="print a model file's configuration and metadata")
     i.add_argument("model", help="model file (.safetensors)")

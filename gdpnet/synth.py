@@ -91,6 +91,26 @@ def _sentence_pool(rng, count: int, exclude: set, cover: bool = False) -> list[s
     return out
 
 
+def speak(text: str, path: str, **voice) -> dict:
+    """Synthesises ``text`` (espeak-ng, ``voice`` as gdpnet.synthesize takes) into a 16-bit
+    mono WAV at ``path``; returns {'seconds', 'sample_rate', 'phonemes'}."""
+    import wave
+
+    from . import _native as nat
+
+    utt = nat.synthesize(text, **voice)
+    x = np.clip(np.asarray(utt["samples"], np.float64), -1.0, 1.0)
+    if x.size == 0:
+        raise ValueError(f"espeak-ng produced no audio for {text!r}")
+    with wave.open(path, "wb") as w:
+        w.setnchannels(1)
+        w.setsampwidth(2)
+        w.setframerate(int(utt["sample_rate"]))
+        w.writeframes((np.round(x * 32767)).astype("<i2").tobytes())
+    return {"seconds": x.size / utt["sample_rate"], "sample_rate": int(utt["sample_rate"]),
+            "phonemes": len(utt["phonemes"])}
+
+
 def _identity_shape(template: np.ndarray, rng: np.random.Generator, mouth_centre: np.ndarray) -> np.ndarray:
     """A smooth deformation: anisotropic scale plus a few Gaussian bumps (3-5 mm), kept
     small at the mouth so the rig's loop stays open."""

@@ -1,0 +1,250 @@
+"""Training and evaluation on a VOCASET-format folder (VOCASET itself or gdpnet.synth's corpus).
+
+    python3 -m gdpnet train --data DIR --out MODEL.safetensors --variant a..f [--epochs 50]
+    python3 -m gdpnet eval --model MODEL --data DIR --split val|test [--json] [--noise]
+
+Features: the native log-mel windows computed from ``raw_audio_fixed.pkl`` at the corpus's
+frame rate (``--features native``, the default), or DeepSpeech windows from
+``processed_audio_deepspeech.pkl`` (``--features deepspeech``, VOCASET's own).
+
+Metrics (SPEC section 7): mean vertex error = mean over frames and vertices of the
+Euclidean distance, in mm; LVE = per frame the maximum over lip vertices of the squared
+distance, averaged over frames (mm^2, and its square root in mm). Lip vertices: FLAME's
+``lips`` mask when ``--lips`` names FLAME_masks.json, else the corpus's rig lip region.
+
+Noise column (``--noise``): the error with features computed from degraded audio, averaged
+over three degradations of every sentence: Gaussian white noise at 10 dB SNR, natural noise
+(another sentence's speech of the same split, looped, at 10 dB SNR) and impulse outliers
+(8 per second at 0.8 of full scale). Seeds are fixed, so evaluations repeat exactly.
+"""
+from __future__ import annotations
+
+import json
+import os
+import sys
+import time
+from typing import Callable, Dict, Optional, Sequence
+
+import numpy as np
+
+from . import _native as nat
+from . import vocaset
+
+#: Degradations of the noise column, in order.
+NOISES = ("gaussian", "natural", "outliers")
+
+
+def corpus_fps(ds: vocaset.VocaSet) -> float:
+    return float(ds.corpus.get("fps", 60.0)) if ds.corpus else 60.0
+
+
+def native_features(fps: float) -> Callable[[np.ndarray, int], np.ndarray]:
+    return lambda samples, rate: nat.samples_features(np.asarray(samples, np.float32), int(rate), fps=fps)
+
+
+def load_split(ds: vocaset.VocaSet, split: str, features: str = "native", cache_dir: Optional[str] = None):
+    """(data dict, info) of one split with the chosen features."""
+    if features not in ("native", "deepspeech"):
+        raise ValueError(f"unknown features '{features}' (expected native or deepspeech)")
+    fn = native_features(corpus_fps(ds)) if features == "native" else None
+    return ds.build_split(split, fn, cache_dir=cache_dir, return_info=True)
+
+
+def lip_vertices(ds: vocaset.VocaSet, lips_path: Optional[str] = None) -> np.ndarray:
+    """FLAME's lips mask (from FLAME_masks.json / .pkl) or the corpus's rig lip region."""
+    if lips_path:
+        if lips_path.endswith(".json"):
+            with open(lips_path) as f:
+                masks = json.load(f)
+        else:
+            masks = vocaset.safe_load_pickle(lips_path)
+        if "lips" not in masks:
+            raise ValueError(f"{lips_path}: no 'lips' mask")
+        lips = np.unique(np.asarray(masks["lips"], np.int64))
+    elif ds.corpus and ds.corpus.get("lip_vertices"):
+        lips = np.asarray(ds.corpus["lip_vertices"], np.int64)
+    else:
+        raise ValueError(f"{ds.root}: no lip vertices known: pass --lips FLAME_masks.json")
+    if lips.size == 0 or lips.min() < 0 or lips.max() >= ds.num_vertices:
+        raise ValueError(f"lip vertex indices do not fit a mesh of {ds.num_vertices} vertices")
+    return lips
+
+
+def train_command(args) -> int:
+    ds = vocaset.VocaSet(args.data)
+    t0 = time.perf_counter()
+    train, _ = load_split(ds, "train", args.features, args.cache)
+    val = None
+    if not args.no_validation and ds.split_sentences("val"):
+        val, _ = load_split(ds, "val", args.features, args.cache)
+    load_s = time.perf_counter() - t0
+    feature_type = nat.NATIVE_FEATURE_TYPE if args.features == "native" else "deepspeech"
+    options = dict(epochs=args.epochs, seed=args.seed, threads=args.threads)
+    if args.learning_rate:
+        options["learning_rate"] = args.learning_rate
+    from .training import make_configs
+
+    mc, tc = make_configs(args.variant, num_vertices=ds.num_vertices, feature_dim=train["features"].shape[2],
+                          num_identities=len(ds.train_subjects), feature_type=feature_type,
+                          fps=corpus_fps(ds), **options)
+    if args.constraint:
+        tc.constraint = nat.parse_constraint(args.constraint)
+    if tc.constraint != nat.Constraint.NONE and "rhat" not in train:
+        raise ValueError(f"variant '{args.variant}' trains with the {tc.constraint.name} constraint, which needs "
+                         "the geometry latent r_hat of every training frame; it is not available for this data "
+                         "(use --constraint none, or a variant without a constraint: a)")
+    if args.resume:
+        trainer = nat.Trainer.resume(args.resume, args.epochs)
+    else:
+        if args.checkpoint:
+            tc.checkpoint_path = args.checkpoint
+        trainer = nat.Trainer(mc, tc, ds.train_subjects)
+        trainer.initialize(train)
+    width = len(str(args.epochs))
+
+    def progress(p):
+        line = (f"\rtrain: epoch {p['epoch'] + 1:>{width}}/{p['epochs']} step {p['step']}/{p['steps_per_epoch']} "
+                f"loss {p['loss']:.3e}")
+        if p.get("val_loss") is not None and p["val_loss"] >= 0:
+            line += f" val {p['val_loss']:.3e}"
+        print(line + f" {p['seconds']:.0f} s", end="\n" if p.get("epoch_end") else "", file=sys.stderr, flush=True)
+
+    t1 = time.perf_counter()
+    done = trainer.run(train, val, progress)
+    train_s = time.perf_counter() - t1
+    model = trainer.model()
+    model.save(args.out)
+    summary = dict(model=args.out, variant=args.variant, constraint=tc.constraint.name, epochs=trainer.epoch,
+                   completed=bool(done), frames=int(len(train["features"])), load_s=round(load_s, 2),
+                   train_s=round(train_s, 2), history=trainer.history)
+    if args.report:
+        with open(args.report, "w") as f:
+            json.dump(summary, f, indent=1)
+    print(f"{args.out}: variant {args.variant}, {trainer.epoch} epochs on {summary['frames']} frames "
+          f"in {train_s:.1f} s (data {load_s:.1f} s)")
+    return 0
+
+
+def _errors(pred: np.ndarray, gt: np.ndarray, lips: np.ndarray) -> tuple[float, float]:
+    d = np.linalg.norm(pred - gt, axis=2)  # (F, N) metres
+    return float(d.mean()), float((d[:, lips] ** 2).max(1).mean())
+
+
+def evaluate(model, ds: vocaset.VocaSet, split: str, *, features: str = "native", style=0,
+             lips: Optional[np.ndarray] = None, noise: bool = False,
+             progress: Optional[Callable[[int, int], None]] = None) -> dict:
+    """Per-speaker and mean errors of ``model`` on a split (see the module docstring)."""
+    if model.num_vertices != ds.num_vertices:
+        raise ValueError(f"the model has {model.num_vertices} vertices, the data {ds.num_vertices}")
+    if lips is None:
+        lips = lip_vertices(ds)
+    fps = corpus_fps(ds)
+    fn = native_features(fps) if features == "native" else None
+    if noise and features != "native":
+        raise ValueError("the noise column needs features computed from audio (--features native)")
+    pairs = ds.available(split)
+    if not pairs:
+        raise ValueError(f"{ds.root}: no sentences in split '{split}'")
+    sums: Dict[str, dict] = {}
+    keys = ("mve", "lve") + tuple(f"mve_{n}" for n in NOISES if noise)
+    for k, (subj, sent) in enumerate(pairs):
+        gt = ds.sentence_vertices(subj, sent)
+        tmpl = ds.templates[subj]
+        feats = ds.sentence_features(subj, sent, fn)
+        f = min(len(gt), len(feats))
+        pred = model.predict(feats[:f], tmpl, style=style)
+        mve, lve = _errors(pred, gt[:f], lips)
+        row = {"mve": mve, "lve": lve}
+        if noise:
+            audio = np.asarray(ds.raw_audio[subj][sent]["audio"], np.float32)
+            rate = int(ds.raw_audio[subj][sent]["sample_rate"])
+            other_subj, other_sent = pairs[(k + 1) % len(pairs)]
+            other = np.asarray(ds.raw_audio[other_subj][other_sent]["audio"], np.float32)
+            if len(pairs) == 1:
+                other = other[::-1].copy()  # a single sentence: its reversal is the babble
+            degraded = {
+                "gaussian": nat.add_white_noise(audio, 10.0, seed=k),
+                "natural": nat.mix_noise(audio, np.resize(other, len(audio)), 10.0),
+                "outliers": nat.add_impulses(audio, rate, 8.0, 0.8, seed=k),
+            }
+            for name, x in degraded.items():
+                fx = fn(x, rate)
+                g = min(f, len(fx))
+                row[f"mve_{name}"] = _errors(model.predict(fx[:g], tmpl, style=style), gt[:g], lips)[0]
+        acc = sums.setdefault(subj, {key: 0.0 for key in keys} | {"frames": 0})
+        for key in keys:
+            acc[key] += row[key] * f
+        acc["frames"] += f
+        if progress:
+            progress(k + 1, len(pairs))
+    speakers = {}
+    for subj, acc in sums.items():
+        n = acc["frames"]
+        s = {"frames": n, "mve_mm": 1e3 * acc["mve"] / n, "lve_mm2": 1e6 * acc["lve"] / n}
+        s["lve_mm"] = float(np.sqrt(s["lve_mm2"]))
+        if noise:
+            for name in NOISES:
+                s[f"mve_{name}_mm"] = 1e3 * acc[f"mve_{name}"] / n
+            s["noise_mm"] = float(np.mean([s[f"mve_{name}_mm"] for name in NOISES]))
+        speakers[subj] = s
+    mean = {key: float(np.mean([s[key] for s in speakers.values()]))
+            for key in next(iter(speakers.values())) if key != "frames"}
+    return {"split": split, "speakers": speakers, "mean": mean, "style": str(style),
+            "lip_vertices": int(len(lips)), "sentences": len(pairs)}
+
+
+def eval_command(args) -> int:
+    model = nat.Model.load(args.model)
+    ds = vocaset.VocaSet(args.data)
+    features = "native" if model.feature_type == nat.NATIVE_FEATURE_TYPE else "deepspeech"
+    lips = lip_vertices(ds, args.lips)
+    style = int(args.style) if args.style is not None and args.style.isdigit() else (args.style or 0)
+
+    def progress(done, total):
+        print(f"\reval: {done}/{total} sentences", end="", file=sys.stderr, flush=True)
+
+    res = evaluate(model, ds, args.split, features=features, style=style, lips=lips, noise=args.noise,
+                   progress=progress)
+    print(file=sys.stderr)
+    res["model"] = args.model
+    if args.json:
+        print(json.dumps(res))
+        return 0
+    cols = ["mve_mm", "lve_mm"] + (["noise_mm"] if args.noise else [])
+    print(f"{args.split} ({res['sentences']} sentences, style {res['style']}):")
+    print("speaker".ljust(28) + "".join(c.rjust(10) for c in cols))
+    for subj, s in list(res["speakers"].items()) + [("mean", res["mean"])]:
+        print(subj.ljust(28) + "".join(f"{s[c]:10.3f}" for c in cols))
+    return 0
+
+
+def add_parsers(sub) -> None:
+    t = sub.add_parser("train", help="train a model on a VOCASET-format folder",
+                       description="Trains one of the paper's variants (a-f) on the folder's training "
+                                   "split, validating on its validation split each epoch.")
+    t.add_argument("--data", required=True, help="VOCASET-format folder (VOCASET or gdpnet synth output)")
+    t.add_argument("--out", required=True, help="model file to write (.safetensors)")
+    t.add_argument("--variant", default="f", choices=list("abcdef"))
+    t.add_argument("--constraint", choices=["none", "huber", "hsic", "nhsic"],
+                   help="override the variant's geometry constraint")
+    t.add_argument("--epochs", type=int, default=50)
+    t.add_argument("--seed", type=int, default=0)
+    t.add_argument("--threads", type=int, default=0, help="0 = all cores")
+    t.add_argument("--learning-rate", type=float, default=0.0, help="0 = the paper's 1e-4")
+    t.add_argument("--features", default="native", choices=["native", "deepspeech"])
+    t.add_argument("--cache", help="folder for a float32 cache of the split's vertices")
+    t.add_argument("--checkpoint", help="write a resumable checkpoint here during training")
+    t.add_argument("--resume", help="resume from this checkpoint")
+    t.add_argument("--no-validation", action="store_true")
+    t.add_argument("--report", help="write a JSON summary (history, times) here")
+    t.set_defaults(func=train_command)
+
+    e = sub.add_parser("eval", help="mean vertex error and LVE of a model on a split")
+    e.add_argument("--model", required=True)
+    e.add_argument("--data", required=True)
+    e.add_argument("--split", default="test", choices=["train", "val", "test"])
+    e.add_argument("--style", help="training identity (name or index) to condition on (default 0)")
+    e.add_argument("--lips", help="FLAME_masks.json or .pkl: use its 'lips' mask for LVE")
+    e.add_argument("--noise", action="store_true", help="add the noise column (Gaussian, natural, outliers)")
+    e.add_argument("--json", action="store_true")
+    e.set_defaults(func=eval_command)

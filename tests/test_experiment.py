@@ -1,0 +1,92 @@
+"""train / eval / speak commands on a tiny synthetic corpus."""
+import json
+import os
+import wave
+
+import numpy as np
+import pytest
+
+import gdpnet
+from gdpnet import cli, experiment, synth, vocaset
+
+
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory):
+    head = gdpnet.demo_head()
+    out = str(tmp_path_factory.mktemp("tiny"))
+    synth.generate(head["vertices"], head["mouth_loop"], out, subjects=3, sentences=2, seed=1,
+                   cross_language=False)
+    return out
+
+
+def test_train_then_eval(tiny, tmp_path, capsys):
+    model = str(tmp_path / "m.safetensors")
+    report = str(tmp_path / "r.json")
+    assert cli.main(["train", "--data", tiny, "--out", model, "--variant", "a", "--epochs", "3",
+                     "--learning-rate", "1e-3", "--report", report]) == 0
+    rep = json.load(open(report))
+    assert rep["completed"] and len(rep["history"]) == 3 and rep["constraint"] == "NONE"
+    m = gdpnet.Model.load(model)
+    assert m.feature_type == gdpnet.NATIVE_FEATURE_TYPE and m.num_vertices == len(gdpnet.demo_head()["vertices"])
+    capsys.readouterr()
+    assert cli.main(["eval", "--model", model, "--data", tiny, "--split", "test", "--json", "--noise"]) == 0
+    res = json.loads(capsys.readouterr().out)
+    (subj, s), = res["speakers"].items()
+    assert subj == vocaset.VocaSet(tiny).corpus["split"]["test"][0]
+    for key in ("mve_mm", "lve_mm", "noise_mm", "mve_gaussian_mm", "mve_natural_mm", "mve_outliers_mm"):
+        assert np.isfinite(s[key]) and s[key] > 0, key
+    assert res["mean"]["mve_mm"] == pytest.approx(s["mve_mm"])
+    assert s["lve_mm"] ** 2 == pytest.approx(s["lve_mm2"])
+
+
+def test_metrics_by_hand(tiny):
+    """evaluate() agrees with the SPEC's formulas computed here from the predictions."""
+    ds = vocaset.VocaSet(tiny)
+    names = ds.train_subjects
+    data, _ = experiment.load_split(ds, "train")
+    model, _, _ = gdpnet.train(data, names, "a", epochs=1, seed=0)
+    lips = experiment.lip_vertices(ds)
+    res = experiment.evaluate(model, ds, "val", lips=lips)
+    fn = experiment.native_features(60.0)
+    num = lve = frames = 0.0
+    for subj, sent in ds.available("val"):
+        gt = ds.sentence_vertices(subj, sent)
+        p = model.predict(ds.sentence_features(subj, sent, fn), ds.templates[subj])[:len(gt)]
+        d = np.sqrt(((p - gt[:len(p)]) ** 2).sum(2))
+        num += d.mean() * len(p)
+        lve += (d[:, lips] ** 2).max(1).sum()
+        frames += len(p)
+    assert res["mean"]["mve_mm"] == pytest.approx(1e3 * num / frames, rel=1e-5)
+    assert res["mean"]["lve_mm2"] == pytest.approx(1e6 * lve / frames, rel=1e-5)
+
+
+def test_constrained_variant_without_rhat_is_refused(tiny, tmp_path, capsys):
+    rc = cli.main(["train", "--data", tiny, "--out", str(tmp_path / "m.safetensors"), "--variant", "f",
+                   "--epochs", "1"])
+    assert rc != 0
+    assert "r_hat" in capsys.readouterr().err
+    assert not os.path.exists(tmp_path / "m.safetensors")
+
+
+def test_lips_mask_file(tiny, tmp_path, shared_dir):
+    ds = vocaset.VocaSet(tiny)
+    p = tmp_path / "masks.json"
+    p.write_text(json.dumps({"lips": [3, 1, 2, 2]}))
+    assert experiment.lip_vertices(ds, str(p)).tolist() == [1, 2, 3]
+    p.write_text(json.dumps({"lips": [10 ** 7]}))
+    with pytest.raises(ValueError, match="do not fit"):
+        experiment.lip_vertices(ds, str(p))
+    flame = os.path.join(shared_dir, "data", "flame", "FLAME_masks.json")
+    if not os.path.exists(flame):
+        pytest.skip(f"FLAME masks not found at {flame}")
+    assert len(experiment.lip_vertices(ds, flame)) == 250  # 254 entries, 250 unique
+    assert len(experiment.lip_vertices(ds, flame.replace(".json", ".pkl"))) == 250
+
+
+def test_speak_writes_a_wav(tmp_path):
+    out = str(tmp_path / "s.wav")
+    assert cli.main(["speak", "Hello there, how are you?", "--out", out]) == 0
+    with wave.open(out) as w:
+        assert w.getnchannels() == 1 and w.getsampwidth() == 2 and w.getnframes() > 0.5 * w.getframerate()
+    x, rate = gdpnet.decode_audio(out)
+    assert rate == 16000 and np.abs(x).max() > 0.05
