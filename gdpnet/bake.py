@@ -79,7 +79,8 @@ def load_model(path) -> Model:
     try:
         return Model.load(path)
     except FormatError as exc:
-        raise BakeError(f"model file {path} cannot be used: {exc}") from exc
+        why = str(exc) or "it is not a valid GDPnet model file"
+        raise BakeError(f"model file {path} cannot be used: {why}") from exc
 
 
 def _family(feature_type: str) -> str:
@@ -334,7 +335,8 @@ class BakePlan:
         j1 = self.num_frames if j1 is None else j1
         disp = self.coefficients[j0:j1] @ self.basis.T  # (n, 3N)
         disp += self.bias
-        return (disp.reshape(-1, self.num_vertices, 3) + self.template).astype(np.float32, copy=False)
+        return np.ascontiguousarray(disp.reshape(-1, self.num_vertices, 3) + self.template,
+                                    dtype=np.float32)
 
     def scales(self) -> np.ndarray:
         """(K,) column scales s_k = max_j |c_jk| (1 where a column is unused)."""
@@ -357,7 +359,8 @@ class BakePlan:
     def column_keys(self) -> np.ndarray:
         """(K, N, 3) float32 absolute positions of the column keys: template + basis[:, k] * s_k."""
         cols = (self.basis.astype(np.float64) * self.scales()).T  # (K, 3N)
-        return (cols.reshape(-1, self.num_vertices, 3) + self.template).astype(np.float32)
+        out = cols.reshape(-1, self.num_vertices, 3) + self.template
+        return np.ascontiguousarray(out, dtype=np.float32)
 
     def summary(self) -> dict:
         """A JSON-friendly record of the bake (stored with it in Blender)."""

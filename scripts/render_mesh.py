@@ -11,11 +11,12 @@ It is taken to follow FLAME's conventions (metres, y up, face towards +z) and is
 turned to Blender's z-up frame, smooth-shaded, framed by a camera in a three-quarter
 view from the front and lit by a key and a fill light. Workbench (default, about a
 second) or Cycles on the CPU (denoising off: Debian's Blender has no
-OpenImageDenoise). Exits non-zero with a message on any error.
+OpenImageDenoise). Exits non-zero with a message on any error. Camera, lights and render
+settings come from addon/gdpnet_blender/preview.py (shared with the add-on's previews).
 """
 
 import argparse
-import math
+import os
 import struct
 import sys
 
@@ -127,9 +128,10 @@ def main():
 
     try:
         import bpy
-        from mathutils import Vector
     except ImportError:
         fail("run this script inside Blender: blender -b -P scripts/render_mesh.py -- ...")
+    sys.path.insert(0, os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "addon"))
+    from gdpnet_blender import preview
 
     verts, faces = read_ply(args.mesh)
     if not verts or not faces:
@@ -153,84 +155,14 @@ def main():
         p.use_smooth = True
     obj = bpy.data.objects.new("mesh", me)
     scene.collection.objects.link(obj)
-    mat = bpy.data.materials.new("skin")
-    mat.diffuse_color = (0.80, 0.62, 0.52, 1.0)
-    mat.use_nodes = True
-    bsdf = mat.node_tree.nodes.get("Principled BSDF")
-    if bsdf is not None:
-        bsdf.inputs["Base Color"].default_value = (0.80, 0.58, 0.47, 1.0)
-        bsdf.inputs["Roughness"].default_value = 0.55
-    me.materials.append(mat)
+    me.materials.append(preview.skin_material())
 
-    # Frame the mesh.
-    lo = Vector((min(v[i] for v in bverts) for i in range(3)))
-    hi = Vector((max(v[i] for v in bverts) for i in range(3)))
-    centre = (lo + hi) / 2
-    radius = max((hi - lo).length / 2, 1e-6)
-    yaw = math.radians(args.yaw)
-    view = Vector((math.sin(yaw), -math.cos(yaw), 0.12)).normalized()
-
-    cam_data = bpy.data.cameras.new("camera")
-    cam_data.lens = 85
-    cam_data.clip_start = radius * 0.01
-    cam_data.clip_end = radius * 100
-    cam = bpy.data.objects.new("camera", cam_data)
-    scene.collection.objects.link(cam)
-    fov = 2 * math.atan(cam_data.sensor_width / (2 * cam_data.lens))
-    dist = radius / math.sin(fov / 2) * 1.02
-    cam.location = centre + view * dist
-    cam.rotation_euler = (centre - cam.location).to_track_quat("-Z", "Y").to_euler()
-    scene.camera = cam
-
-    def add_light(name, kind, energy, direction, size=None):
-        ld = bpy.data.lights.new(name, kind)
-        ld.energy = energy
-        if size is not None:
-            ld.shadow_soft_size = size
-        lo_ = bpy.data.objects.new(name, ld)
-        lo_.location = centre + Vector(direction).normalized() * dist
-        lo_.rotation_euler = (centre - lo_.location).to_track_quat("-Z", "Y").to_euler()
-        scene.collection.objects.link(lo_)
-
-    add_light("key", "SUN", 3.5, (-0.8, -1.0, 0.9), size=0.2)
-    add_light("fill", "SUN", 1.2, (1.0, -0.6, 0.1), size=0.5)
-
-    world = bpy.data.worlds.new("world")
-    world.use_nodes = True
-    bg = world.node_tree.nodes.get("Background")
-    if bg is not None:
-        bg.inputs["Color"].default_value = (0.9, 0.92, 0.95, 1.0)
-        bg.inputs["Strength"].default_value = 0.35
-    world.color = (0.92, 0.93, 0.95)  # Workbench's render background
-    scene.world = world
-
-    r = scene.render
-    r.resolution_x = r.resolution_y = args.size
-    r.resolution_percentage = 100
-    r.image_settings.file_format = "PNG"
-    r.image_settings.color_mode = "RGB"
-    r.image_settings.compression = 90
-    if args.engine == "workbench":
-        r.engine = "BLENDER_WORKBENCH"
-        sh = scene.display.shading
-        sh.light = "STUDIO"
-        sh.color_type = "SINGLE"
-        sh.single_color = (0.80, 0.62, 0.52)
-        sh.show_cavity = True
-        sh.cavity_type = "WORLD"
-        sh.show_shadows = False
-        sh.show_specular_highlight = True
-        sh.background_type = "VIEWPORT"
-        sh.background_color = (0.92, 0.93, 0.95)
-        scene.display.render_aa = "8"
-    else:
-        r.engine = "CYCLES"
-        scene.cycles.device = "CPU"
-        scene.cycles.samples = args.samples
-        scene.cycles.use_denoising = False
-        scene.cycles.max_bounces = 4
-    r.filepath = args.out
-    bpy.ops.render.render(write_still=True)
+    # Frame the mesh, light it and set up the renderer (shared with the add-on's previews).
+    centre, radius = preview.bounds(bverts)
+    preview.add_camera_and_lights(scene, centre, radius, yaw_deg=args.yaw)
+    scene.world = None  # configure_render makes the light grey world of these renders
+    preview.configure_render(scene, args.size, args.engine, args.samples)
+    preview.render_still(scene, args.out)
     print(f"render_mesh.py: wrote {args.out} ({n} vertices, {len(faces)} faces)")
 
 

@@ -1,0 +1,390 @@
+"""Writing a bake into Blender data (the bpy half; the plan comes from gdpnet.bake).
+
+What a bake owns, and nothing else is ever changed or removed:
+
+* shape keys named ``gdpnet:...`` that it created, listed in the record;
+* one Action (``gdpnet:<object>``, custom property ``gdpnet_owner``) that holds their
+  F-curves, played by one NLA track ``gdpnet:bake`` on the shape-key datablock. The
+  track sits above the user's tracks and the user's active action stays where it is,
+  so keys the user makes on their own shape keys go into their own action;
+* the sound strip ``gdpnet:audio`` (custom property ``gdpnet_owner``);
+* the Basis key, only when the mesh had no shape keys (it is then removed by Clear once
+  no other key is left).
+
+The record is a JSON string in the custom property ``gdpnet_bake`` of the mesh's Key
+datablock. A re-bake first writes the new bake completely, then removes the previous
+one and gives the new data the plain names; a failure or cancellation before that
+removes what the new bake had created, so the scene is as before.
+"""
+from __future__ import annotations
+
+import json
+import math
+
+import bpy
+import numpy as np
+
+from ._deps import core, gdpnet
+
+RECORD = "gdpnet_bake"
+OWNER = "gdpnet_owner"
+TRACK = "gdpnet:bake"
+STRIP = "gdpnet:audio"
+GROUP = "GDPnet"
+LINEAR = 1  # keyframe interpolation enum value of 'LINEAR' (CONSTANT 0, LINEAR 1, BEZIER 2)
+CHUNK = 64  # per-frame keys written per batch (progress and cancel between batches)
+
+
+def scene_fps(scene) -> float:
+    """The scene's frame rate, fps / fps_base (29.97... for 30 / 1.001)."""
+    return scene.render.fps / scene.render.fps_base
+
+
+def _strips(scene):
+    se = scene.sequence_editor
+    if se is None:
+        return None
+    return se.strips if hasattr(se, "strips") else se.sequences
+
+
+def _strips_all(scene):
+    se = scene.sequence_editor
+    if se is None:
+        return []
+    return se.strips_all if hasattr(se, "strips_all") else se.sequences_all
+
+
+def check_object(obj):
+    """Refuses objects a bake cannot write to (BakeError)."""
+    err = core().BakeError
+    if obj is None:
+        raise err("no object to bake onto: select a mesh")
+    if obj.type != "MESH":
+        raise err(f"'{obj.name}' is a {obj.type.lower()} object, not a mesh")
+    if obj.library is not None or obj.data.library is not None:
+        raise err(f"'{obj.name}' is linked from a library; make it local first")
+    if obj.mode == "EDIT" or obj.data.is_editmode:
+        raise err(f"'{obj.name}' is in Edit Mode; leave Edit Mode before baking")
+    key = obj.data.shape_keys
+    if key is not None:
+        if not key.use_relative:
+            raise err(f"'{obj.name}' uses absolute shape keys; the bake needs relative shape keys")
+        ad = key.animation_data
+        if ad is not None and ad.use_tweak_mode:
+            raise err(f"the shape keys of '{obj.name}' are in NLA tweak mode; leave it before baking")
+
+
+def rest_shape(obj) -> np.ndarray:
+    """(N, 3) float32 rest shape: the reference (Basis) key, or the mesh if it has none."""
+    me = obj.data
+    co = np.empty(len(me.vertices) * 3, np.float32)
+    key = me.shape_keys
+    if key is not None and key.reference_key is not None:
+        key.reference_key.data.foreach_get("co", co)
+    else:
+        me.vertices.foreach_get("co", co)
+    return co.reshape(-1, 3)
+
+
+def record(obj):
+    """The record of the bake on ``obj`` (a dict), or None."""
+    key = obj.data.shape_keys if obj is not None and obj.type == "MESH" else None
+    if key is None or RECORD not in key.keys():
+        return None
+    try:
+        return json.loads(key[RECORD])
+    except (TypeError, ValueError):
+        return None
+
+
+def prepare(obj, *, model, audio=None, features=None, subject=None, sentence=None, style=None,
+            mode="basis", start_frame=None, scene=None, threads=0, progress=None, cancel=None):
+    """Validates and predicts (nothing is written): returns a gdpnet.bake.BakePlan."""
+    scene = scene or bpy.context.scene
+    check_object(obj)
+    return core().plan_bake(
+        model, rest_shape(obj), audio=audio, features=features, subject=subject, sentence=sentence,
+        style=style, scene_fps=scene_fps(scene),
+        start_frame=scene.frame_start if start_frame is None else start_frame, mode=mode,
+        threads=threads, progress=progress, cancel=cancel)
+
+
+def _path(name: str) -> str:
+    return f'key_blocks["{bpy.utils.escape_identifier(name)}"].value'
+
+
+def _fcurve(action, name, co):
+    fc = action.fcurves.new(_path(name), index=0, action_group=GROUP)
+    points = fc.keyframe_points
+    points.add(len(co) // 2)
+    points.foreach_set("co", co)
+    points.foreach_set("interpolation", np.full(len(co) // 2, LINEAR, np.int32))
+    fc.update()
+    return fc
+
+
+def _free_channel(scene, start, length, ignore):
+    strips = _strips(scene)
+    used = {}
+    for s in (strips or []):
+        if s.name not in ignore:
+            used.setdefault(s.channel, []).append((s.frame_final_start, s.frame_final_end))
+    for ch in range(1, 129):
+        if all(e <= start or b >= start + length for b, e in used.get(ch, [])):
+            return ch
+    return 1
+
+
+class _Undo:
+    """What one bake attempt created, to remove it again if the attempt fails."""
+
+    def __init__(self, obj, scene):
+        self.obj, self.scene = obj, scene
+        self.keys, self.action, self.track, self.strip, self.basis = [], None, None, None, False
+
+    def rollback(self):
+        key = self.obj.data.shape_keys
+        if self.strip is not None:
+            strips = _strips(self.scene)
+            s = strips.get(self.strip) if strips is not None else None
+            if s is not None:
+                strips.remove(s)
+        if key is not None and key.animation_data is not None and self.track is not None:
+            t = key.animation_data.nla_tracks.get(self.track)
+            if t is not None:
+                key.animation_data.nla_tracks.remove(t)
+        if self.action is not None:
+            a = bpy.data.actions.get(self.action)
+            if a is not None:
+                bpy.data.actions.remove(a)
+        if key is not None:
+            for name in self.keys:
+                kb = key.key_blocks.get(name)
+                if kb is not None:
+                    self.obj.shape_key_remove(kb)
+        if self.basis:
+            key = self.obj.data.shape_keys
+            if key is not None and len(key.key_blocks) <= 1:
+                self.obj.shape_key_clear()
+
+
+def _remove(obj, rec, keep_record=False):
+    """Removes what the record ``rec`` names and what the bake still owns; returns the
+    record's scene strip channel (or None)."""
+    key = obj.data.shape_keys
+    if key is None or rec is None:
+        return None
+    channel = None
+    strip = rec.get("strip")
+    if strip:
+        sc = bpy.data.scenes.get(strip.get("scene", ""))
+        strips = _strips(sc) if sc is not None else None
+        s = strips.get(strip.get("name", "")) if strips is not None else None
+        if s is not None and s.get(OWNER) is not None:
+            channel = s.channel
+            strips.remove(s)
+    ad = key.animation_data
+    if ad is not None:
+        t = ad.nla_tracks.get(rec.get("track", ""))
+        if t is not None:
+            ad.nla_tracks.remove(t)
+    a = bpy.data.actions.get(rec.get("action", ""))
+    if a is not None and a.get(OWNER) is not None:
+        bpy.data.actions.remove(a)
+    prefix = core().KEY_PREFIX
+    for name in rec.get("keys", []):
+        kb = key.key_blocks.get(name)
+        if kb is not None and name.startswith(prefix) and kb != key.reference_key:
+            obj.shape_key_remove(kb)
+    if not keep_record and RECORD in key.keys():
+        del key[RECORD]
+    return channel
+
+
+def apply(obj, plan, *, scene=None, add_sound=True, fit_range=False, pack_audio=False,
+          progress=None, cancel=None) -> dict:
+    """Writes ``plan`` onto ``obj``, replacing its previous bake; returns the new record.
+
+    progress(done, total) reports written keys and F-curves; cancel() -> True stops with
+    gdpnet.Cancelled and leaves the scene as it was.
+    """
+    g = gdpnet()
+    scene = scene or bpy.context.scene
+    check_object(obj)
+    rest = rest_shape(obj)
+    if rest.shape != plan.template.shape or not np.array_equal(rest, plan.template):
+        raise core().BakeError(f"the rest shape of '{obj.name}' changed since the bake was planned")
+    warnings = []
+    prefix = core().KEY_PREFIX
+    old = record(obj)
+    undo = _Undo(obj, scene)
+    per_frame = plan.mode == "per-frame"
+    n_keys = plan.num_frames if per_frame else plan.basis.shape[1] + 1
+    total, done = 2 * n_keys, 0
+
+    def step(n):
+        nonlocal done
+        done += n
+        if progress is not None:
+            progress(done, total)
+        if cancel is not None and cancel():
+            raise g.Cancelled("bake cancelled")
+
+    try:
+        if obj.data.shape_keys is None or obj.data.shape_keys.reference_key is None:
+            obj.shape_key_add(name="Basis", from_mix=False)
+            undo.basis = True
+        key = obj.data.shape_keys
+        basis = key.reference_key
+        wanted = []  # (wanted name, created name)
+
+        def add_key(name, co):
+            kb = obj.shape_key_add(name=name, from_mix=False)
+            undo.keys.append(kb.name)
+            wanted.append((name, kb.name))
+            kb.relative_key = basis
+            kb.data.foreach_set("co", co.reshape(-1))
+            kb.slider_min, kb.slider_max = -1.0, 1.0
+            kb.value = 0.0
+            return kb
+
+        frames = plan.frames()
+        if per_frame:
+            for j0 in range(0, plan.num_frames, CHUNK):
+                block = plan.frame_vertices(j0, min(j0 + CHUNK, plan.num_frames))
+                for j, co in enumerate(block, j0):
+                    add_key(f"{prefix}frame {int(frames[j])}", co)
+                step(len(block))
+        else:
+            add_key(f"{prefix}offset", plan.offset_key())
+            for k, co in enumerate(plan.column_keys()):
+                add_key(f"{prefix}c{k:02d}", co)
+            step(n_keys)
+
+        action = bpy.data.actions.new(f"{prefix}{obj.name}")
+        undo.action = action.name
+        action.id_root = "KEY"
+        action[OWNER] = obj.name
+        if per_frame:
+            co = np.zeros((3, 2), np.float32)
+            co[:, 1] = (0.0, 1.0, 0.0)
+            for j, (_, name) in enumerate(wanted):
+                co[:, 0] = frames[j] + np.array((-1.0, 0.0, 1.0))
+                _fcurve(action, name, co.reshape(-1))
+                if j % CHUNK == CHUNK - 1:
+                    step(CHUNK)
+            step(n_keys % CHUNK)
+        else:
+            values = plan.key_values()
+            ends = np.array([frames[0], frames[-1]])
+            _fcurve(action, wanted[0][1], core().keyframe_co(ends, np.ones(2)))
+            for k, (_, name) in enumerate(wanted[1:]):
+                _fcurve(action, name, core().keyframe_co(frames, values[:, k]))
+            step(n_keys)
+
+        ad = key.animation_data or key.animation_data_create()
+        track = ad.nla_tracks.new()
+        track.name = TRACK
+        undo.track = track.name
+        strip = track.strips.new(TRACK, int(round(action.frame_range[0])), action)
+        strip.extrapolation = "HOLD"
+        strip.blend_type = "REPLACE"
+
+        sound = None
+        if add_sound and plan.audio:
+            if scene.sequence_editor is None:
+                scene.sequence_editor_create()
+            length = int(math.ceil(plan.duration_s * scene_fps(scene)))
+            ignore = {old["strip"]["name"]} if old and old.get("strip") else set()
+            sound = _strips(scene).new_sound(STRIP, plan.audio, _free_channel(scene, plan.start_frame,
+                                                                               length, ignore),
+                                             plan.start_frame)
+            undo.strip = sound.name
+            sound[OWNER] = obj.name
+            if pack_audio:
+                sound.sound.pack()
+        elif add_sound:
+            warnings.append("no sound strip: the input was a feature file, not audio")
+    except BaseException:
+        undo.rollback()
+        raise
+
+    # Commit: the previous bake goes, the new data takes the plain names.
+    channel = _remove(obj, old, keep_record=True)
+    final = []
+    for name, made in wanted:
+        kb = key.key_blocks[made]
+        if made != name and key.key_blocks.get(name) is None:
+            kb.name = name  # Blender renames the F-curve paths with it
+        final.append(kb.name)
+    for fc, name in zip(action.fcurves, final):
+        if fc.data_path != _path(name):
+            fc.data_path = _path(name)
+    action.name = f"{prefix}{obj.name}"
+    track.name = TRACK
+    strip.name = TRACK
+    if sound is not None:
+        sound.name = STRIP
+        if channel is not None and channel != sound.channel:
+            sound.channel = channel
+    if fit_range:
+        scene.frame_start = plan.start_frame
+        scene.frame_end = plan.end_frame
+    rec = dict(plan.summary(), object=obj.name, keys=final, action=action.name, track=track.name,
+               strip={"scene": scene.name, "name": sound.name} if sound is not None else None,
+               basis_created=bool(undo.basis or (old or {}).get("basis_created")),
+               warnings=warnings)
+    key[RECORD] = json.dumps(rec)
+    obj.data.update()
+    return rec
+
+
+def bake(obj, model, *, audio=None, features=None, subject=None, sentence=None, style=None,
+         mode="basis", start_frame=None, scene=None, add_sound=True, fit_range=False,
+         pack_audio=False, threads=0, progress=None, cancel=None) -> dict:
+    """Bakes the animation predicted for ``audio`` (or ``features``) onto the mesh object
+    ``obj``; one call does what the panel's Bake button does. Returns the bake's record.
+
+    model        path of a model file (or a loaded gdpnet.Model)
+    audio        WAV/FLAC/OGG file (native-feature models); or features: .npy windows or
+                 VOCA's DeepSpeech .pkl (subject/sentence choose a clip in a .pkl)
+    style        identity name or index, "name=w, name=w", {name: weight} or S weights
+    mode         "basis" (K column keys + offset key, F-curves) or "per-frame"
+    start_frame  scene frame of the audio's start (default: the scene's start frame)
+    add_sound    place the audio as sound strip "gdpnet:audio" at start_frame
+    fit_range    set the scene's frame range to the bake
+    progress     progress(fraction 0..1); cancel() -> True cancels (gdpnet.Cancelled)
+
+    Raises gdpnet.bake.BakeError (a ValueError) with a message for refused inputs; on any
+    error the scene is left as it was.
+    """
+    scene = scene or bpy.context.scene
+
+    def predict_progress(done, total):
+        if progress is not None:
+            progress(0.8 * done / max(total, 1))
+
+    def write_progress(done, total):
+        if progress is not None:
+            progress(0.8 + 0.2 * done / max(total, 1))
+
+    plan = prepare(obj, model=model, audio=audio, features=features, subject=subject,
+                   sentence=sentence, style=style, mode=mode, start_frame=start_frame, scene=scene,
+                   threads=threads, progress=predict_progress, cancel=cancel)
+    return apply(obj, plan, scene=scene, add_sound=add_sound, fit_range=fit_range,
+                 pack_audio=pack_audio, progress=write_progress, cancel=cancel)
+
+
+def clear(obj, scene=None) -> bool:
+    """Removes the bake from ``obj`` (keys, action, NLA track, sound strip; the Basis if
+    the bake created it and no other key is left). Returns False if there was none."""
+    check_object(obj)
+    rec = record(obj)
+    if rec is None:
+        return False
+    _remove(obj, rec)
+    key = obj.data.shape_keys
+    if rec.get("basis_created") and key is not None and len(key.key_blocks) <= 1:
+        obj.shape_key_clear()
+    obj.data.update()
+    return True

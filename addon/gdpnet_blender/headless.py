@@ -1,0 +1,279 @@
+"""Headless and batch bakes: ``blender -b [scene.blend] -P <this file or scripts/bake.py> -- ARGS``.
+
+One clip:
+    blender -b --python-exit-code 1 -P scripts/bake.py -- --model m.safetensors \\
+        --audio line.wav --mesh head.ply --out line.blend [--preview line.png]
+Several clips (one .blend each, in the --out folder):
+    blender -b scene.blend --python-exit-code 1 -P scripts/bake.py -- --model m.safetensors \\
+        --batch-dir clips/ --object Head --out baked/
+
+Exit status: 0 done; 2 an input was refused or the arguments are wrong (the message says
+why; no traceback); 1 some clips of a batch failed (the others are written); 130
+interrupted. ``--python-exit-code 1`` makes any unexpected Python error exit 1 as well.
+"""
+import os
+import sys
+
+if __name__ == "__main__" and not __package__:  # run as a file by -P: import the package
+    sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    from gdpnet_blender import headless as _self
+
+    sys.exit(_self.main())
+
+import argparse  # noqa: E402
+import math  # noqa: E402
+import time  # noqa: E402
+
+import bpy  # noqa: E402
+
+from . import baking, preview  # noqa: E402
+from ._deps import core, gdpnet  # noqa: E402
+
+PROG = "gdpnet bake"
+
+
+def build_parser():
+    B = core()
+    p = argparse.ArgumentParser(
+        prog="blender -b [scene.blend] --python-exit-code 1 -P scripts/bake.py --",
+        description="Bakes GDPnet lipsync onto a mesh and saves .blend files (see docs/blender.md).")
+    p.add_argument("--model", required=True, help="model file (.safetensors)")
+    src = p.add_argument_group("input clips (one or more)")
+    src.add_argument("--audio", nargs="+", action="extend", default=[], metavar="FILE",
+                     help="audio files (WAV, FLAC, OGG)")
+    src.add_argument("--features", nargs="+", action="extend", default=[], metavar="FILE",
+                     help="feature files (.npy windows, VOCA .pkl)")
+    src.add_argument("--batch-dir", metavar="DIR", help="every audio and .npy feature file in DIR")
+    src.add_argument("--list", metavar="FILE", help="text file with one input path per line (# comments)")
+    src.add_argument("--subject", help="subject in a .pkl feature file")
+    src.add_argument("--sentence", help="sentence in a .pkl feature file")
+    tgt = p.add_mutually_exclusive_group(required=True)
+    tgt.add_argument("--mesh", help="template mesh (PLY/OBJ) in the model's topology; imported as a new object")
+    tgt.add_argument("--object", help="mesh object of the opened .blend to bake onto")
+    tgt.add_argument("--demo-head", action="store_true", help="the built-in demo head")
+    p.add_argument("--up", choices=("y", "z"), default="y",
+                   help="up axis of --mesh/--demo-head (y: FLAME's convention, turned to Blender's z up "
+                        "by the object's rotation; the vertex data keeps the model's coordinates)")
+    p.add_argument("--out", required=True,
+                   help="output .blend (one clip) or output folder (several clips: <clip>.blend each)")
+    p.add_argument("--mode", choices=B.MODES, default="basis", help="bake mode (default basis)")
+    p.add_argument("--style", help="identity name or index, or a mix 'name=w,name=w' (default: the first)")
+    p.add_argument("--fps", help="scene frame rate: 24, 25, 29.97, 30000/1001, ... (default: the scene's)")
+    p.add_argument("--start-frame", type=int, help="frame where the audio starts (default: the scene's start)")
+    p.add_argument("--no-sound", action="store_true", help="no sound strip")
+    p.add_argument("--pack-audio", action="store_true", help="pack the audio into the .blend")
+    p.add_argument("--keep-range", action="store_true", help="keep the scene's frame range (default: fit it)")
+    p.add_argument("--preview", metavar="PNG",
+                   help="render a preview: a PNG (one clip) or a folder (<clip>.png each, batch)")
+    p.add_argument("--preview-frames", type=int, default=6,
+                   help="frames on the preview's contact sheet (1: a still of the middle frame)")
+    p.add_argument("--preview-size", type=int, default=256, help="pixels per preview frame")
+    p.add_argument("--engine", choices=("workbench", "cycles"), default="workbench", help="preview renderer")
+    p.add_argument("--alembic", metavar="ABC",
+                   help="also export Alembic (a file, or a folder in a batch); skipped with a warning "
+                        "where Blender was built without Alembic")
+    p.add_argument("--threads", type=int, default=0, help="prediction threads (0: all cores)")
+    p.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    return p
+
+
+def _clips(args):
+    B = core()
+    clips = [(a, "audio") for a in args.audio] + [(f, "features") for f in args.features]
+    if args.batch_dir:
+        if not os.path.isdir(args.batch_dir):
+            raise B.BakeError(f"--batch-dir {args.batch_dir} is not a folder")
+        for name in sorted(os.listdir(args.batch_dir)):
+            ext = os.path.splitext(name)[1].lower()
+            path = os.path.join(args.batch_dir, name)
+            if ext in B.AUDIO_EXTENSIONS:
+                clips.append((path, "audio"))
+            elif ext == ".npy":
+                clips.append((path, "features"))
+        if not clips:
+            raise B.BakeError(f"--batch-dir {args.batch_dir} holds no audio (.wav .flac .ogg) or .npy files")
+    if args.list:
+        try:
+            with open(args.list) as f:
+                lines = [ln.strip() for ln in f]
+        except OSError as exc:
+            raise B.BakeError(f"--list {args.list}: {exc.strerror}") from None
+        base = os.path.dirname(os.path.abspath(args.list))
+        for ln in lines:
+            if ln and not ln.startswith("#"):
+                path = ln if os.path.isabs(ln) else os.path.join(base, ln)
+                kind = "features" if os.path.splitext(ln)[1].lower() in B.FEATURE_EXTENSIONS else "audio"
+                clips.append((path, kind))
+    if not clips:
+        raise B.BakeError("no input: give --audio, --features, --batch-dir or --list")
+    return clips
+
+
+def _target(args, scene):
+    B = core()
+    g = gdpnet()
+    if args.object:
+        obj = bpy.data.objects.get(args.object)
+        if obj is None or obj.type != "MESH":
+            meshes = sorted(o.name for o in bpy.data.objects if o.type == "MESH")
+            what = "is not a mesh" if obj is not None else "does not exist"
+            raise B.BakeError(f"object '{args.object}' {what} (mesh objects here: "
+                              f"{', '.join(meshes) if meshes else 'none'})")
+        return obj
+    if args.demo_head:
+        head = g.demo_head()
+        verts, faces, name = head["vertices"], head["faces"], "demo_head"
+    else:
+        if not os.path.isfile(args.mesh):
+            raise B.BakeError(f"mesh file {args.mesh} does not exist")
+        try:
+            verts, faces = g.read_mesh(args.mesh)
+        except ValueError as exc:
+            raise B.BakeError(str(exc)) from None
+        name = os.path.splitext(os.path.basename(args.mesh))[0]
+    me = bpy.data.meshes.new(name)
+    me.from_pydata(verts.tolist(), [], faces.tolist())
+    me.validate(verbose=False)
+    me.polygons.foreach_set("use_smooth", [True] * len(me.polygons))
+    me.materials.append(preview.skin_material())
+    me.update()
+    obj = bpy.data.objects.new(name, me)
+    if args.up == "y":
+        obj.rotation_euler = (math.pi / 2, 0.0, 0.0)
+    scene.collection.objects.link(obj)
+    return obj
+
+
+def _alembic(obj, scene, rec, path, warn):
+    if not bpy.app.build_options.alembic:
+        warn(f"Alembic skipped ({path}): this Blender was built without Alembic "
+             f"(bpy.app.build_options.alembic is False)")
+        return
+    for o in scene.objects:
+        o.select_set(o == obj)
+    bpy.context.view_layer.objects.active = obj
+    bpy.ops.wm.alembic_export(filepath=os.path.abspath(path), start=rec["start_frame"],
+                              end=rec["start_frame"] + rec["frames"] - 1, selected=True)
+
+
+def _preview(obj, scene, rec, path, args):
+    first, n = rec["start_frame"], rec["frames"]
+    k = max(1, min(args.preview_frames, n))
+    frames = [first + (n - 1) // 2] if k == 1 else \
+        [first + int(round(i * (n - 1) / (k - 1))) for i in range(k)]
+    made = []
+    old_camera = scene.camera
+    try:
+        if scene.camera is None:
+            centre, radius = preview.object_bounds([obj], frames, scene)
+            made = preview.add_camera_and_lights(scene, centre, radius)
+        preview.configure_render(scene, args.preview_size, args.engine)
+        preview.contact_sheet(scene, frames, path)
+    finally:
+        preview.remove_objects(made)
+        scene.camera = old_camera
+
+
+def run(args, log, warn):
+    B = core()
+    g = gdpnet()
+    clips = _clips(args)
+    batch = len(clips) > 1 or bool(args.batch_dir) or bool(args.list)
+    out = os.path.abspath(args.out)
+    if not batch and not out.lower().endswith(".blend"):
+        raise B.BakeError(f"--out {args.out}: one clip is saved as a .blend file (give a name ending in .blend)")
+    if batch:
+        if os.path.exists(out) and not os.path.isdir(out):
+            raise B.BakeError(f"--out {args.out}: several clips need an output folder")
+        os.makedirs(out, exist_ok=True)
+    elif not os.path.isdir(os.path.dirname(out)):
+        raise B.BakeError(f"--out {args.out}: folder {os.path.dirname(out)} does not exist")
+    if args.preview_frames < 1 or not 16 <= args.preview_size <= 4096:
+        raise B.BakeError("--preview-frames must be >= 1 and --preview-size in 16 .. 4096")
+    B.load_model(args.model)  # refuse a bad model before touching the scene
+    if not bpy.data.filepath and not args.object:
+        bpy.ops.wm.read_factory_settings(use_empty=True)  # no .blend opened: an empty scene
+    scene = bpy.context.scene
+    if args.fps is not None:
+        scene.render.fps, scene.render.fps_base = B.parse_fps(args.fps)
+    obj = _target(args, scene)
+    used, failed = set(), []
+    for i, (path, kind) in enumerate(clips):
+        stem = os.path.splitext(os.path.basename(path))[0]
+        if stem in used:
+            stem += "_" + os.path.splitext(path)[1].lstrip(".")
+        used.add(stem)
+        label = f"[{i + 1}/{len(clips)}] {os.path.basename(path)}: " if batch else ""
+        t0 = time.perf_counter()
+        last = [-1]
+
+        def progress(f):
+            pct = int(f * 100)
+            if not args.quiet and pct // 10 != last[0]:
+                last[0] = pct // 10
+                print(f"\r{PROG}: {label}{pct}%", end="", file=sys.stderr, flush=True)
+
+        try:
+            rec = baking.bake(obj, args.model, audio=path if kind == "audio" else None,
+                              features=path if kind == "features" else None, subject=args.subject,
+                              sentence=args.sentence, style=args.style, mode=args.mode,
+                              start_frame=args.start_frame, scene=scene, add_sound=not args.no_sound,
+                              fit_range=not args.keep_range, pack_audio=args.pack_audio,
+                              threads=args.threads, progress=progress)
+        except B.BakeError as exc:
+            if not args.quiet:
+                print(file=sys.stderr)
+            if not batch:
+                raise
+            warn(f"{os.path.basename(path)} failed: {exc}")
+            failed.append(path)
+            continue
+        if not args.quiet:
+            print(file=sys.stderr)
+        for w in rec["warnings"]:
+            warn(w)
+        blend = os.path.join(out, stem + ".blend") if batch else out
+        bpy.ops.wm.save_as_mainfile(filepath=blend, copy=True, check_existing=False)
+        if args.alembic:
+            _alembic(obj, scene, rec, os.path.join(args.alembic, stem + ".abc") if batch else args.alembic, warn)
+        png = None
+        if args.preview:
+            if batch:
+                os.makedirs(args.preview, exist_ok=True)
+            png = os.path.join(args.preview, stem + ".png") if batch else args.preview
+            _preview(obj, scene, rec, png, args)
+        log(f"{blend}: {rec['frames']} frames ({rec['mode']}, {rec['scene_fps']:g} fps) from frame "
+            f"{rec['start_frame']} on '{obj.name}' in {time.perf_counter() - t0:.2f} s"
+            + (f"; preview {png}" if png else ""))
+    if failed:
+        warn(f"{len(failed)} of {len(clips)} clips failed")
+        return 1
+    return 0
+
+
+def main(argv=None):
+    """Entry point; ``argv`` defaults to the arguments after ``--``."""
+    if argv is None:
+        argv = sys.argv[sys.argv.index("--") + 1:] if "--" in sys.argv else []
+
+    def log(msg):
+        print(f"{PROG}: {msg}")
+
+    def warn(msg):
+        print(f"{PROG}: warning: {msg}", file=sys.stderr)
+
+    try:
+        B = core()
+        g = gdpnet()
+    except ImportError as exc:
+        print(f"{PROG}: error: {exc}", file=sys.stderr)
+        return 2
+    args = build_parser().parse_args(argv)
+    try:
+        return run(args, log, warn)
+    except B.BakeError as exc:
+        print(f"{PROG}: error: {exc}", file=sys.stderr)
+        return 2
+    except (g.Cancelled, KeyboardInterrupt):
+        print(f"{PROG}: interrupted", file=sys.stderr)
+        return 130

@@ -1,0 +1,327 @@
+"""The add-on's thin bpy layer: settings, the Bake and Clear operators, the sidebar panel."""
+from __future__ import annotations
+
+import os
+import threading
+
+import bpy
+from bpy.props import (BoolProperty, CollectionProperty, EnumProperty, FloatProperty, IntProperty,
+                       PointerProperty, StringProperty)
+
+from . import baking
+from ._deps import core, gdpnet
+
+MIX = "__MIX__"
+NONE = "__NONE__"
+
+# --- model information for the panel (cached by path, size and mtime) --------------------
+
+_info_cache = {}
+_enum_items = []  # Blender needs the strings of dynamic enum items kept alive
+
+
+def _abspath(path):
+    return os.path.normpath(bpy.path.abspath(path)) if path else ""
+
+
+def model_info(path):
+    """{'names', 'vertices', 'fps', 'feature_type'} of a model file, or {'error': message}."""
+    path = _abspath(path)
+    if not path:
+        return {"error": "choose a model file"}
+    try:
+        st = os.stat(path)
+        stamp = (st.st_size, st.st_mtime_ns)
+    except OSError:
+        return {"error": f"model file {path} does not exist"}
+    hit = _info_cache.get(path)
+    if hit is not None and hit[0] == stamp:
+        return hit[1]
+    try:
+        m = core().load_model(path)
+        info = {"names": list(m.identity_names), "vertices": m.num_vertices, "fps": m.fps,
+                "feature_type": m.feature_type, "coeffs": m.config.num_coeffs}
+    except (ImportError, ValueError) as exc:  # BakeError is a ValueError
+        info = {"error": str(exc)}
+    _info_cache[path] = (stamp, info)
+    return info
+
+
+def _style_items(self, context):
+    info = model_info(self.model_path)
+    items = [(n, n, f"speaking style of {n}") for n in info.get("names", [])]
+    if items:
+        items.append((MIX, "Mix", "a weighted mix of the model's speaking styles"))
+    else:
+        items = [(NONE, "(no model)", "load a model file to choose a style")]
+    _enum_items[:] = items
+    return _enum_items
+
+
+def _model_changed(self, context):
+    names = model_info(self.model_path).get("names", [])
+    old = {w.name: w.weight for w in self.style_weights}
+    self.style_weights.clear()
+    for n in names:
+        w = self.style_weights.add()
+        w.name = n
+        w.weight = old.get(n, 1.0 if not old and n == names[0] else 0.0)
+
+
+class GDPNET_PG_style_weight(bpy.types.PropertyGroup):
+    name: StringProperty(name="Identity")
+    weight: FloatProperty(name="Weight", min=0.0, soft_max=1.0, default=0.0)
+
+
+class GDPNET_PG_settings(bpy.types.PropertyGroup):
+    model_path: StringProperty(name="Model", subtype="FILE_PATH", update=_model_changed,
+                               description="GDPnet model file (.safetensors)")
+    source: EnumProperty(name="Input", items=(
+        ("AUDIO", "Audio", "an audio file (WAV, FLAC, OGG); native features are computed from it"),
+        ("FEATURES", "Features", "a feature file: .npy windows or VOCA's DeepSpeech .pkl")),
+        default="AUDIO")
+    audio_path: StringProperty(name="Audio", subtype="FILE_PATH", description="WAV, FLAC or OGG file")
+    features_path: StringProperty(name="Features", subtype="FILE_PATH",
+                                  description=".npy windows (F, 16, D) or processed_audio_deepspeech.pkl")
+    subject: StringProperty(name="Subject", description="subject in a .pkl file (empty: the only one)")
+    sentence: StringProperty(name="Sentence", description="sentence in a .pkl file (empty: the only one)")
+    style: EnumProperty(name="Style", items=_style_items, description="speaking style (model identity)")
+    style_weights: CollectionProperty(type=GDPNET_PG_style_weight)
+    mode: EnumProperty(name="Mode", items=(
+        ("BASIS", "Basis keys", "one shape key per basis column plus an offset key, driven by F-curves: "
+                               "compact and exact"),
+        ("PER_FRAME", "Per-frame keys", "one shape key per frame, each at 1 on its own frame")),
+        default="BASIS")
+    start_frame: IntProperty(name="Start Frame", default=1, description="frame where the audio starts")
+    add_sound: BoolProperty(name="Add Sound Strip", default=True,
+                            description="place the audio in the sequencer at the start frame")
+    fit_range: BoolProperty(name="Fit Frame Range", default=True,
+                            description="set the scene's frame range to the baked frames")
+
+
+def bake_options(settings) -> dict:
+    """The keyword arguments of baking.bake for the panel's settings."""
+    if settings.style == MIX:
+        style = {w.name: w.weight for w in settings.style_weights}
+    elif settings.style == NONE:
+        style = None
+    else:
+        style = settings.style
+    audio = features = None
+    if settings.source == "AUDIO":
+        audio = _abspath(settings.audio_path)
+    else:
+        features = _abspath(settings.features_path)
+    return dict(model=_abspath(settings.model_path), audio=audio, features=features,
+                subject=settings.subject or None, sentence=settings.sentence or None, style=style,
+                mode="per-frame" if settings.mode == "PER_FRAME" else "basis",
+                start_frame=settings.start_frame)
+
+
+def _report_record(op, rec):
+    for w in rec.get("warnings", []):
+        op.report({"WARNING"}, w)
+    op.report({"INFO"}, f"GDPnet: baked {rec['frames']} frames ({rec['mode']}) from frame "
+                        f"{rec['start_frame']}")
+
+
+class GDPNET_OT_bake(bpy.types.Operator):
+    """Bake the lipsync predicted for the audio onto the active mesh as shape keys"""
+    bl_idname = "gdpnet.bake"
+    bl_label = "Bake Lipsync"
+    bl_options = {"REGISTER", "UNDO"}
+
+    @classmethod
+    def poll(cls, context):
+        obj = context.active_object
+        return obj is not None and obj.type == "MESH" and context.mode == "OBJECT"
+
+    def _options(self, context):
+        s = context.scene.gdpnet
+        opts = bake_options(s)
+        return opts, dict(add_sound=s.add_sound, fit_range=s.fit_range)
+
+    def execute(self, context):
+        """Runs the whole bake at once (headless too); progress on the window manager."""
+        try:
+            g = gdpnet()
+        except ImportError as exc:
+            self.report({"ERROR"}, str(exc))
+            return {"CANCELLED"}
+        opts, write = self._options(context)
+        wm = context.window_manager
+        wm.progress_begin(0, 1000)
+        try:
+            rec = baking.bake(context.active_object, scene=context.scene, **opts, **write,
+                              progress=lambda f: wm.progress_update(int(f * 1000)))
+        except g.Cancelled:
+            self.report({"WARNING"}, "GDPnet: bake cancelled")
+            return {"CANCELLED"}
+        except ValueError as exc:  # BakeError, FormatError: the message is for the user
+            self.report({"ERROR"}, str(exc))
+            return {"CANCELLED"}
+        finally:
+            wm.progress_end()
+        _report_record(self, rec)
+        return {"FINISHED"}
+
+    # Interactive: predict in a thread (the core releases the GIL), Esc cancels; the
+    # Blender data is written on the main thread when the prediction is done.
+    def invoke(self, context, event):
+        if context.window is None:
+            return self.execute(context)
+        opts, self._write = self._options(context)
+        obj = context.active_object
+        try:
+            self._g = gdpnet()
+            baking.check_object(obj)
+            template = baking.rest_shape(obj)
+        except (ImportError, ValueError) as exc:
+            self.report({"ERROR"}, str(exc))
+            return {"CANCELLED"}
+        self._object, self._scene = obj.name, context.scene.name
+        self._done, self._total, self._cancel, self._result = 0, 1, False, None
+        fps = baking.scene_fps(context.scene)
+
+        def work():
+            try:
+                self._result = ("ok", core().plan_bake(
+                    opts["model"], template, audio=opts["audio"], features=opts["features"],
+                    subject=opts["subject"], sentence=opts["sentence"], style=opts["style"],
+                    scene_fps=fps, start_frame=opts["start_frame"], mode=opts["mode"],
+                    progress=self._progress, cancel=lambda: self._cancel))
+            except BaseException as exc:  # handed to the main thread, reported there
+                self._result = ("error", exc)
+
+        self._thread = threading.Thread(target=work, daemon=True)
+        self._thread.start()
+        wm = context.window_manager
+        self._timer = wm.event_timer_add(0.1, window=context.window)
+        wm.progress_begin(0, 1000)
+        wm.modal_handler_add(self)
+        context.workspace.status_text_set("GDPnet: predicting... (Esc to cancel)")
+        return {"RUNNING_MODAL"}
+
+    def _progress(self, done, total):
+        self._done, self._total = done, total
+
+    def _finish(self, context):
+        wm = context.window_manager
+        wm.event_timer_remove(self._timer)
+        wm.progress_end()
+        context.workspace.status_text_set(None)
+
+    def modal(self, context, event):
+        if event.type == "ESC":
+            self._cancel = True
+        if event.type != "TIMER" or self._thread.is_alive():
+            if event.type == "TIMER":
+                context.window_manager.progress_update(int(800 * self._done / max(self._total, 1)))
+            return {"RUNNING_MODAL"}
+        self._finish(context)
+        kind, value = self._result
+        if kind == "error":
+            if isinstance(value, self._g.Cancelled):
+                self.report({"WARNING"}, "GDPnet: bake cancelled")
+            elif isinstance(value, ValueError):
+                self.report({"ERROR"}, str(value))
+            else:
+                self.report({"ERROR"}, f"GDPnet: {type(value).__name__}: {value}")
+            return {"CANCELLED"}
+        obj = bpy.data.objects.get(self._object)
+        scene = bpy.data.scenes.get(self._scene)
+        try:
+            if obj is None or scene is None:
+                raise core().BakeError("the object or scene was removed during the bake")
+            rec = baking.apply(obj, value, scene=scene, **self._write)
+        except ValueError as exc:
+            self.report({"ERROR"}, str(exc))
+            return {"CANCELLED"}
+        _report_record(self, rec)
+        return {"FINISHED"}
+
+
+class GDPNET_OT_clear(bpy.types.Operator):
+    """Remove the GDPnet bake (its shape keys, action and sound strip) from the active mesh"""
+    bl_idname = "gdpnet.clear"
+    bl_label = "Clear Bake"
+    bl_options = {"REGISTER", "UNDO"}
+
+    @classmethod
+    def poll(cls, context):
+        return baking.record(context.active_object) is not None and context.mode == "OBJECT"
+
+    def execute(self, context):
+        try:
+            baking.clear(context.active_object, context.scene)
+        except ValueError as exc:
+            self.report({"ERROR"}, str(exc))
+            return {"CANCELLED"}
+        return {"FINISHED"}
+
+
+class GDPNET_PT_panel(bpy.types.Panel):
+    bl_label = "GDPnet Lipsync"
+    bl_space_type = "VIEW_3D"
+    bl_region_type = "UI"
+    bl_category = "GDPnet"
+
+    def draw(self, context):
+        layout = self.layout
+        s = context.scene.gdpnet
+        obj = context.active_object
+        if obj is None or obj.type != "MESH":
+            layout.label(text="Select a mesh", icon="INFO")
+        else:
+            layout.label(text=f"{obj.name}: {len(obj.data.vertices)} vertices", icon="MESH_DATA")
+        layout.prop(s, "model_path")
+        info = model_info(s.model_path)
+        if "error" in info:
+            layout.label(text=info["error"], icon="ERROR")
+        else:
+            box = layout.box()
+            box.label(text=f"{info['vertices']} vertices, {info['fps']:g} fps, {info['feature_type']}")
+            if obj is not None and obj.type == "MESH" and len(obj.data.vertices) != info["vertices"]:
+                box.label(text="the mesh's vertex count does not match", icon="ERROR")
+        layout.prop(s, "source", expand=True)
+        if s.source == "AUDIO":
+            layout.prop(s, "audio_path")
+        else:
+            layout.prop(s, "features_path")
+            if s.features_path.lower().endswith(".pkl"):
+                row = layout.row(align=True)
+                row.prop(s, "subject")
+                row.prop(s, "sentence")
+        layout.prop(s, "style")
+        if s.style == MIX:
+            col = layout.column(align=True)
+            for w in s.style_weights:
+                col.prop(w, "weight", text=w.name, slider=True)
+        layout.prop(s, "mode")
+        layout.prop(s, "start_frame")
+        row = layout.row()
+        row.prop(s, "add_sound")
+        row.prop(s, "fit_range")
+        row = layout.row(align=True)
+        row.scale_y = 1.4
+        row.operator(GDPNET_OT_bake.bl_idname, icon="SHAPEKEY_DATA")
+        row.operator(GDPNET_OT_clear.bl_idname, icon="X")
+        rec = baking.record(obj) if obj is not None else None
+        if rec is not None:
+            layout.label(text=f"Baked: {rec['frames']} frames ({rec['mode']}) from {rec['start_frame']}",
+                         icon="CHECKMARK")
+
+
+classes = (GDPNET_PG_style_weight, GDPNET_PG_settings, GDPNET_OT_bake, GDPNET_OT_clear, GDPNET_PT_panel)
+
+
+def register():
+    for cls in classes:
+        bpy.utils.register_class(cls)
+    bpy.types.Scene.gdpnet = PointerProperty(type=GDPNET_PG_settings)
+
+
+def unregister():
+    del bpy.types.Scene.gdpnet
+    for cls in reversed(classes):
+        bpy.utils.unregister_class(cls)
