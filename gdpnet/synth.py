@@ -64,6 +64,9 @@ CROSS_LANGUAGES = {
 
 _PARTS = (_SUBJECTS, _VERBS, _OBJECTS, _PLACES, _ENDINGS)
 
+#: Sentence length range (seconds), as VOCASET's: longer or shorter readings are re-read faster or slower.
+MIN_SECONDS, MAX_SECONDS = 3.0, 5.0
+
 
 def make_sentence(rng: np.random.Generator, pick: Optional[list] = None) -> str:
     """A random sentence from the word lists, or the one whose parts are ``pick`` (indices)."""
@@ -142,6 +145,12 @@ def _write_corpus(out_dir: str, plan: list, templates: dict, loop: list, fps: fl
     for name, key, text, voice, gains, offset in plan:
         utt = nat.synthesize(text, **voice)
         dur = len(utt["samples"]) / utt["sample_rate"]
+        if not MIN_SECONDS <= dur <= MAX_SECONDS and text.count(" ") >= 6:
+            # keep sentences 3-5 s as VOCASET's: this one sentence is read faster or slower
+            target = min(max(dur, MIN_SECONDS + 0.2), MAX_SECONDS - 0.2)
+            rate = int(np.clip(np.ceil(voice["rate_wpm"] * dur / target), 80, 450))
+            utt = nat.synthesize(text, **dict(voice, rate_wpm=rate))
+            dur = len(utt["samples"]) / utt["sample_rate"]
         track = nat.articulation_track(utt["phonemes"], dur, fps, gains=list(gains), timing_offset_s=offset)
         rendered.append((name, key, text, utt, track))
         frames_total += len(track)

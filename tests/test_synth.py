@@ -28,6 +28,9 @@ def test_files_and_split(corpus):
     held = {t for s in split["val"] + split["test"] for t in info["texts"][s].values()}
     assert train_texts and held and not (train_texts & held)
     assert info["lip_vertices"]
+    ds = vocaset.VocaSet(out)
+    durations = [len(a["audio"]) / a["sample_rate"] for per in ds.raw_audio.values() for a in per.values()]
+    assert min(durations) >= 3.0 and max(durations) <= 5.0, (min(durations), max(durations))
 
 
 def test_read_back_with_the_vocaset_reader(corpus):
@@ -38,7 +41,7 @@ def test_read_back_with_the_vocaset_reader(corpus):
     assert v.dtype == np.float32 and v.shape[1:] == head["vertices"].shape
     audio = ds.raw_audio[subj]["sentence01"]
     dur = len(audio["audio"]) / audio["sample_rate"]
-    assert 1.0 < dur < 8.0
+    assert 3.0 <= dur <= 5.0
     assert len(v) == round(dur * 60)
 
 
