@@ -248,3 +248,7 @@ def add_parsers(sub) -> None:
     e.add_argument("--noise", action="store_true", help="add the noise column (Gaussian, natural, outliers)")
     e.add_argument("--json", action="store_true")
     e.set_defaults(func=eval_command)
+
+    from . import ablation
+
+    ablation.add_parser(sub)
