@@ -32,7 +32,7 @@ from typing import Callable, Optional, Sequence, Union
 
 import numpy as np
 
-from ._native import NATIVE_FEATURE_TYPE, FormatError, Model, audio_features
+from ._native import NATIVE_FEATURE_TYPE, Cancelled, FormatError, Model, audio_features
 from . import deepspeech
 
 __all__ = [
@@ -79,8 +79,10 @@ def load_model(path) -> Model:
     try:
         return Model.load(path)
     except FormatError as exc:
-        why = str(exc) or "it is not a valid GDPnet model file"
-        raise BakeError(f"model file {path} cannot be used: {why}") from exc
+        why = str(exc) or f"{path}: not a valid GDPnet model file"
+        if path not in why:
+            why = f"{path}: {why}"
+        raise BakeError(f"cannot use the model file {why}") from exc
 
 
 def _family(feature_type: str) -> str:
@@ -372,6 +374,11 @@ class BakePlan:
         }
 
 
+def _poll(cancel: Cancel) -> None:
+    if cancel is not None and cancel():
+        raise Cancelled("bake cancelled")
+
+
 def plan_bake(model, template, *, audio=None, features=None, subject: Optional[str] = None,
               sentence: Optional[str] = None, style: Style = None, scene_fps: float = 24.0,
               start_frame: int = 1, mode: str = "basis", threads: int = 0,
@@ -397,8 +404,10 @@ def plan_bake(model, template, *, audio=None, features=None, subject: Optional[s
     tmpl = check_template(model, template)
     weights = resolve_style(model, style)
     inp = load_features(model, audio=audio, features=features, subject=subject, sentence=sentence)
+    _poll(cancel)
     coeffs = model.predict_coefficients(inp.windows, style=weights, threads=threads,
                                         progress=progress, cancel=cancel)
+    _poll(cancel)  # the core polls from its calling thread's chunks only: poll here for sure
     frames = scene_frame_count(coeffs.shape[0], model.fps, scene_fps)
     if int(start_frame) + frames - 1 > BLENDER_FRAME_LIMIT:
         raise BakeError(f"the bake would end after Blender's last frame {BLENDER_FRAME_LIMIT}")

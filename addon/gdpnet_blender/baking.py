@@ -150,9 +150,7 @@ class _Undo:
             if s is not None:
                 strips.remove(s)
         if key is not None and key.animation_data is not None and self.track is not None:
-            t = key.animation_data.nla_tracks.get(self.track)
-            if t is not None:
-                key.animation_data.nla_tracks.remove(t)
+            key.animation_data.nla_tracks.remove(self.track)  # NLA track names need not be unique
         if self.action is not None:
             a = bpy.data.actions.get(self.action)
             if a is not None:
@@ -183,13 +181,16 @@ def _remove(obj, rec, keep_record=False):
         if s is not None and s.get(OWNER) is not None:
             channel = s.channel
             strips.remove(s)
-    ad = key.animation_data
-    if ad is not None:
-        t = ad.nla_tracks.get(rec.get("track", ""))
-        if t is not None:
-            ad.nla_tracks.remove(t)
     a = bpy.data.actions.get(rec.get("action", ""))
-    if a is not None and a.get(OWNER) is not None:
+    if a is not None and a.get(OWNER) is None:
+        a = None  # not ours (renamed or replaced by the user)
+    ad = key.animation_data
+    if ad is not None and a is not None:
+        # the track that plays our action (NLA track names need not be unique)
+        for t in list(ad.nla_tracks):
+            if t.name.startswith(core().KEY_PREFIX) and any(st.action == a for st in t.strips):
+                ad.nla_tracks.remove(t)
+    if a is not None:
         bpy.data.actions.remove(a)
     prefix = core().KEY_PREFIX
     for name in rec.get("keys", []):
@@ -285,7 +286,7 @@ def apply(obj, plan, *, scene=None, add_sound=True, fit_range=False, pack_audio=
         ad = key.animation_data or key.animation_data_create()
         track = ad.nla_tracks.new()
         track.name = TRACK
-        undo.track = track.name
+        undo.track = track
         strip = track.strips.new(TRACK, int(round(action.frame_range[0])), action)
         strip.extrapolation = "HOLD"
         strip.blend_type = "REPLACE"
@@ -328,8 +329,11 @@ def apply(obj, plan, *, scene=None, add_sound=True, fit_range=False, pack_audio=
         if channel is not None and channel != sound.channel:
             sound.channel = channel
     if fit_range:
-        scene.frame_start = plan.start_frame
-        scene.frame_end = plan.end_frame
+        if plan.start_frame < 0:
+            warnings.append(f"the scene's range starts at frame 0: Blender has no scene frame "
+                            f"{plan.start_frame}, where the bake starts")
+        scene.frame_start = max(plan.start_frame, 0)
+        scene.frame_end = max(plan.end_frame, 0)
     rec = dict(plan.summary(), object=obj.name, keys=final, action=action.name, track=track.name,
                strip={"scene": scene.name, "name": sound.name} if sound is not None else None,
                basis_created=bool(undo.basis or (old or {}).get("basis_created")),

@@ -1,0 +1,54 @@
+"""Opens nothing itself: run on a saved bake with the add-on absent,
+
+    blender -b --factory-startup FILE.blend --python-exit-code 1 -P check_saved.py -- \
+        --object NAME --expected EXPECTED.npy --start N
+
+and checks that the file animates by itself: gdpnet and the add-on are not importable
+here, yet the evaluated mesh at every baked frame equals EXPECTED (J, N, 3) within 1e-5 m
+and differs from the rest shape. Only bpy and NumPy are used.
+"""
+import argparse
+import importlib.util
+import sys
+
+import bpy
+import numpy as np
+
+argv = sys.argv[sys.argv.index("--") + 1:]
+p = argparse.ArgumentParser()
+p.add_argument("--object", required=True)
+p.add_argument("--expected", required=True)
+p.add_argument("--start", type=int, required=True)
+args = p.parse_args(argv)
+
+problems = []
+for mod in ("gdpnet", "gdpnet_blender"):
+    if importlib.util.find_spec(mod) is not None:
+        problems.append(f"{mod} is importable: the check would not prove the file stands alone")
+if any(a.module.startswith("gdpnet") for a in bpy.context.preferences.addons):
+    problems.append("a gdpnet add-on is enabled")
+obj = bpy.data.objects[args.object]
+ref = np.load(args.expected)
+rest = np.empty(len(obj.data.vertices) * 3, np.float32)
+obj.data.shape_keys.reference_key.data.foreach_get("co", rest)
+rest = rest.reshape(-1, 3)
+scene = bpy.context.scene
+worst, moved = 0.0, 0.0
+for j in range(len(ref)):
+    scene.frame_set(args.start + j)
+    ev = obj.evaluated_get(bpy.context.evaluated_depsgraph_get())
+    me = ev.to_mesh()
+    co = np.empty(len(me.vertices) * 3, np.float32)
+    me.vertices.foreach_get("co", co)
+    ev.to_mesh_clear()
+    co = co.reshape(-1, 3)
+    worst = max(worst, float(np.abs(co - ref[j]).max()))
+    moved = max(moved, float(np.abs(co - rest).max()))
+if worst > 1e-5:
+    problems.append(f"max error {worst:.3g} m against the prediction")
+if moved < 1e-3:
+    problems.append(f"the mesh hardly moves ({moved:.3g} m): not animated")
+print(f"check_saved: {len(ref)} frames, max error {worst:.3g} m, max motion {moved:.3g} m")
+for msg in problems:
+    print(f"check_saved: FAIL {msg}")
+sys.exit(1 if problems else 0)

@@ -1,0 +1,195 @@
+"""The artist's data around a bake: re-bake, Clear, cancel, the operators.
+
+The user's own shape keys (with real data), their action on the shape keys, their action
+on the object, their NLA track, their sound strip and the Basis must come out of any
+bake, re-bake and Clear exactly as they went in.
+
+    blender -b --factory-startup --python-exit-code 1 -P blender_tests/test_ownership.py -- --fixtures DIR
+"""
+import os
+import sys
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import numpy as np  # noqa: E402
+
+import harness as h  # noqa: E402
+
+bpy = h.bpy
+FX = h.Fixtures(h.parse_args().fixtures)
+SMILE_AT = {10: 0.0, 30: 1.0, 60: 0.25}  # the user's keyframes on their "smile" key
+
+
+def _user_scene():
+    """A head with Basis + two user keys, a user action on the keys and on the object,
+    a user NLA track and a user sound strip."""
+    scene = bpy.context.scene
+    obj = h.demo_head()
+    rng = np.random.default_rng(7)
+    obj.shape_key_add(name="Basis", from_mix=False)
+    rest = h.key_data(obj.data.shape_keys.key_blocks["Basis"])
+    for name in ("smile", "blink"):
+        kb = obj.shape_key_add(name=name, from_mix=False)
+        kb.data.foreach_set("co", rest + rng.normal(0, 2e-3, rest.shape).astype(np.float32))
+        kb.slider_max = 2.0
+    key = obj.data.shape_keys
+    smile = key.key_blocks["smile"]
+    for f, v in SMILE_AT.items():
+        smile.value = v
+        smile.keyframe_insert("value", frame=f)
+    key.animation_data.action.name = "user shape keys"
+    # a muted user NLA track with its own action on the blink key
+    blink_action = bpy.data.actions.new("user blink")
+    blink_action.id_root = "KEY"
+    fc = blink_action.fcurves.new('key_blocks["blink"].value')
+    fc.keyframe_points.insert(1, 0.5)
+    track = key.animation_data.nla_tracks.new()
+    track.name = "user track"
+    track.strips.new("user strip", 1, blink_action)
+    track.mute = True
+    for f, x in ((1, 0.0), (40, 0.3)):
+        obj.location.x = x
+        obj.keyframe_insert("location", index=0, frame=f)
+    obj.animation_data.action.name = "user object"
+    se = scene.sequence_editor_create()
+    se.sequences.new_sound("user music", FX.path("short1.wav"), 1, 1)
+    return obj
+
+
+def _smile(frame):
+    key = bpy.data.shape_keys[0]
+    return key.animation_data.action.fcurves[0].evaluate(frame)
+
+
+def _check_prediction(obj, rec, style=None):
+    """Evaluated mesh == prediction + the user's animated smile key, at every frame."""
+    key = obj.data.shape_keys
+    rest = h.key_data(key.key_blocks["Basis"]).reshape(-1, 3)
+    smile = h.key_data(key.key_blocks["smile"]).reshape(-1, 3) - rest
+    ref = h.expected(FX.model, rest, bpy.context.scene.render.fps / bpy.context.scene.render.fps_base,
+                     style=style, audio=FX.speech)
+    worst = 0.0
+    for j in range(0, len(ref), 3):
+        f = rec["start_frame"] + j
+        want = ref[j] + min(max(_smile(f), 0.0), 2.0) * smile
+        worst = max(worst, float(np.abs(h.evaluated(obj, f) - want).max()))
+    h.check(worst <= h.TOL, f"max error {worst:.3g} m with the user's keys animated")
+
+
+def _ours():
+    """Every name the add-on could have left behind."""
+    names = [kb.name for k in bpy.data.shape_keys for kb in k.key_blocks if kb.name.startswith("gdpnet:")]
+    names += [a.name for a in bpy.data.actions if a.name.startswith("gdpnet:")]
+    names += [t.name for k in bpy.data.shape_keys if k.animation_data for t in k.animation_data.nla_tracks
+              if t.name.startswith("gdpnet:")]
+    names += [s.name for sc in bpy.data.scenes if sc.sequence_editor
+              for s in sc.sequence_editor.sequences_all if s.name.startswith("gdpnet:")]
+    return names
+
+
+def test_bake_rebake_clear_keep_the_users_data():
+    obj = _user_scene()
+    before = h.snapshot()
+    rec = h.gdpnet_blender.bake(obj, FX.model, audio=FX.speech, start_frame=10, style="bob")
+    h.assert_same(before, h.snapshot(ignore_prefix="gdpnet:"), "after the bake")
+    _check_prediction(obj, rec, style="bob")
+    strips = [s for s in bpy.context.scene.sequence_editor.sequences_all if s.name.startswith("gdpnet:")]
+    music = bpy.context.scene.sequence_editor.sequences_all["user music"]
+    h.check(len(strips) == 1 and strips[0].frame_start == 10 and strips[0].channel != music.channel,
+            f"sound strip {[(s.name, s.frame_start, s.channel) for s in strips]}")
+    # re-bake in the other mode at another frame: the first bake is gone entirely
+    rec2 = h.gdpnet_blender.bake(obj, FX.model, audio=FX.speech, start_frame=20, mode="per-frame")
+    h.assert_same(before, h.snapshot(ignore_prefix="gdpnet:"), "after the re-bake")
+    keys = [kb.name for kb in obj.data.shape_keys.key_blocks if kb.name.startswith("gdpnet:")]
+    h.check(keys == rec2["keys"] and keys[0] == "gdpnet:frame 20", f"keys after the re-bake: {keys[:3]}...")
+    h.check(sorted(_ours()) == sorted(keys + ["gdpnet:head", "gdpnet:bake", "gdpnet:audio"]),
+            f"left-overs: {sorted(set(_ours()) - set(keys))}")
+    strips = [s for s in bpy.context.scene.sequence_editor.sequences_all if s.name.startswith("gdpnet:")]
+    h.check([s.frame_start for s in strips] == [20], "the old sound strip must be replaced")
+    _check_prediction(obj, rec2)
+    # and back to basis mode: the plain names come back (no ".001")
+    rec3 = h.gdpnet_blender.bake(obj, FX.model, audio=FX.speech, start_frame=10, style="bob")
+    h.check(rec3["keys"][:2] == ["gdpnet:offset", "gdpnet:c00"], f"names {rec3['keys'][:2]}")
+    _check_prediction(obj, rec3, style="bob")
+    h.check(h.gdpnet_blender.clear(obj) is True, "clear found no bake")
+    h.check(_ours() == [], f"left after Clear: {_ours()}")
+    h.assert_same(before, h.snapshot(), "after Clear")
+    h.check(h.gdpnet_blender.clear(obj) is False, "a second clear finds nothing")
+
+
+def test_basis_made_by_the_bake_goes_with_clear():
+    obj = h.demo_head()
+    before = h.snapshot()
+    h.gdpnet_blender.bake(obj, FX.model, audio=FX.speech, mode="per-frame", add_sound=False)
+    h.check(obj.data.shape_keys.reference_key.name == "Basis", "no Basis made")
+    rest = h.key_data(obj.data.shape_keys.reference_key).reshape(-1, 3)
+    h.check(np.array_equal(rest, h.gdpnet.demo_head()["vertices"]), "the Basis is not the rest shape")
+    h.gdpnet_blender.clear(obj)
+    h.check(obj.data.shape_keys is None, "the Basis made by the bake is still there")
+    h.assert_same(before, h.snapshot(), "after Clear")
+
+
+def test_cancel_and_failure_leave_the_previous_bake():
+    obj = _user_scene()
+    h.gdpnet_blender.bake(obj, FX.model, audio=FX.speech, start_frame=10)
+    before = h.snapshot()
+    for mode in ("basis", "per-frame"):
+        polls = [0]
+
+        def count():
+            polls[0] += 1
+            return False
+
+        h.gdpnet_blender.bake(obj, FX.model, audio=FX.speech, start_frame=10, mode=mode, cancel=count)
+        h.gdpnet_blender.bake(obj, FX.model, audio=FX.speech, start_frame=10)  # as before
+        h.assert_same(before, h.snapshot(), "after re-baking the same")
+        total = polls[0]
+        h.check(total >= 3, f"only {total} cancel polls in a {mode} bake")
+        # in the prediction, in the key writing, in the last step of the F-curves
+        for after_polls in (1, total // 2, total):
+            polls = [0]
+
+            def cancel():
+                polls[0] += 1
+                return polls[0] >= after_polls
+
+            h.raises(h.gdpnet.Cancelled, h.gdpnet_blender.bake, obj, FX.model, audio=FX.speech,
+                     start_frame=30, mode=mode, cancel=cancel)
+            h.assert_same(before, h.snapshot(), f"after cancelling a {mode} bake at poll {after_polls}")
+
+    # a failure while writing (here: the sound strip cannot be made) rolls back as well
+    def boom(*a, **k):
+        raise RuntimeError("no sound today")
+
+    original = h.gdpnet_blender.baking._free_channel
+    h.gdpnet_blender.baking._free_channel = boom
+    try:
+        h.raises(RuntimeError, h.gdpnet_blender.bake, obj, FX.model, audio=FX.speech, start_frame=30)
+    finally:
+        h.gdpnet_blender.baking._free_channel = original
+    h.assert_same(before, h.snapshot(), "after a failed bake")
+
+
+def test_operators_use_the_panel_settings():
+    h.gdpnet_blender.register()
+    try:
+        obj = _user_scene()
+        before = h.snapshot()
+        s = bpy.context.scene.gdpnet
+        s.model_path = FX.model
+        h.check([w.name for w in s.style_weights] == ["alice", "bob", "carol"], "style weights not listed")
+        s.audio_path = FX.speech
+        s.style = "__MIX__"
+        s.style_weights["alice"].weight, s.style_weights["carol"].weight = 1.0, 1.0
+        s.mode, s.start_frame, s.fit_range = "PER_FRAME", 5, False
+        h.check(bpy.ops.gdpnet.bake() == {"FINISHED"}, "bake operator")
+        rec = h.gdpnet_blender.record(obj)
+        h.check(rec["mode"] == "per-frame" and rec["start_frame"] == 5, f"record {rec}")
+        h.check(rec["style"] == {"alice": 0.5, "carol": 0.5}, f"style {rec['style']}")
+        _check_prediction(obj, rec, style=[0.5, 0.0, 0.5])
+        h.check(bpy.ops.gdpnet.clear() == {"FINISHED"}, "clear operator")
+        h.assert_same(before, h.snapshot(), "after the operators")
+    finally:
+        h.gdpnet_blender.unregister()
+
+
+h.main(globals())

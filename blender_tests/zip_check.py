@@ -1,0 +1,59 @@
+"""Blender side of test_zip.py: installs and enables the add-on zip in the user scripts
+folder of BLENDER_USER_SCRIPTS (no PYTHONPATH: only the zip's vendored gdpnet exists),
+then bakes the demo head with the Bake operator and checks every frame.
+
+    BLENDER_USER_SCRIPTS=DIR blender -b --factory-startup --python-exit-code 1 -P zip_check.py -- \
+        --zip gdpnet_blender.zip --model M --audio A
+"""
+import argparse
+import os
+import sys
+
+import addon_utils
+import bpy
+import numpy as np
+
+argv = sys.argv[sys.argv.index("--") + 1:]
+p = argparse.ArgumentParser()
+p.add_argument("--zip", required=True)
+p.add_argument("--model", required=True)
+p.add_argument("--audio", required=True)
+args = p.parse_args(argv)
+
+bpy.ops.preferences.addon_install(filepath=args.zip, overwrite=True)
+mod = addon_utils.enable("gdpnet_blender", default_set=True, handle_error=None)
+assert mod is not None, "the add-on did not enable"
+user = os.path.realpath(os.environ["BLENDER_USER_SCRIPTS"])
+assert os.path.realpath(mod.__file__).startswith(user), f"add-on loaded from {mod.__file__}"
+gdpnet = mod._deps.gdpnet()
+assert os.path.realpath(gdpnet.__file__).startswith(user), f"gdpnet loaded from {gdpnet.__file__}"
+
+bpy.ops.object.select_all(action="SELECT")
+bpy.ops.object.delete()
+head = gdpnet.demo_head()
+me = bpy.data.meshes.new("head")
+me.from_pydata(head["vertices"].tolist(), [], head["faces"].tolist())
+obj = bpy.data.objects.new("head", me)
+bpy.context.scene.collection.objects.link(obj)
+bpy.context.view_layer.objects.active = obj
+scene = bpy.context.scene
+scene.render.fps, scene.render.fps_base = 30, 1.001
+s = scene.gdpnet
+s.model_path, s.audio_path, s.style, s.start_frame = args.model, args.audio, "carol", 3
+assert bpy.ops.gdpnet.bake() == {"FINISHED"}
+
+model = gdpnet.Model.load(args.model)
+ref = model.predict(gdpnet.audio_features(args.audio, fps=model.fps), head["vertices"], style="carol")
+ref = gdpnet.bake.resample(ref, model.fps, 30 / 1.001)
+worst = 0.0
+for j in range(len(ref)):
+    scene.frame_set(3 + j)
+    ev = obj.evaluated_get(bpy.context.evaluated_depsgraph_get())
+    m = ev.to_mesh()
+    co = np.empty(len(m.vertices) * 3, np.float32)
+    m.vertices.foreach_get("co", co)
+    ev.to_mesh_clear()
+    worst = max(worst, float(np.abs(co.reshape(-1, 3) - ref[j]).max()))
+assert worst <= 1e-5, f"max error {worst}"
+assert np.abs(ref - head["vertices"]).max() > 1e-3, "the prediction hardly moves"
+print(f"zip_check: add-on and gdpnet from {user}; {len(ref)} frames, max error {worst:.3g} m")
