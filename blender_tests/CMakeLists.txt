@@ -39,3 +39,16 @@ gdpnet_blender_test(ownership test_ownership.py)
 gdpnet_blender_test(errors test_errors.py)
 gdpnet_blender_driver(headless test_headless.py)
 gdpnet_blender_driver(addon_zip test_zip.py)
+
+# The interactive (modal) bake needs a window: run under a virtual X server where there is one.
+find_program(XVFB_RUN xvfb-run)
+if(XVFB_RUN)
+  add_test(NAME blender_modal
+           COMMAND ${XVFB_RUN} -a ${BLENDER_EXECUTABLE} --factory-startup --enable-event-simulate
+                   --python-exit-code 1 -P ${CMAKE_CURRENT_SOURCE_DIR}/test_modal.py
+                   -- --fixtures ${GDPNET_BLENDER_FIXTURES})
+  set_tests_properties(blender_modal PROPERTIES FIXTURES_REQUIRED gdpnet_blender_inputs
+                       ENVIRONMENT "${GDPNET_BLENDER_ENV}" TIMEOUT 120)
+else()
+  message(STATUS "xvfb-run not found: blender_modal (the interactive bake) is not registered")
+endif()

@@ -133,28 +133,21 @@ def test_cancel_and_failure_leave_the_previous_bake():
     h.gdpnet_blender.bake(obj, FX.model, audio=FX.speech, start_frame=10)
     before = h.snapshot()
     for mode in ("basis", "per-frame"):
-        polls = [0]
+        # cancel at the first poll (before or in the prediction), once keys are written,
+        # and at the last poll (all F-curves written)
+        for when in ("first", "keys", "last"):
+            seen = [0.0]
 
-        def count():
-            polls[0] += 1
-            return False
-
-        h.gdpnet_blender.bake(obj, FX.model, audio=FX.speech, start_frame=10, mode=mode, cancel=count)
-        h.gdpnet_blender.bake(obj, FX.model, audio=FX.speech, start_frame=10)  # as before
-        h.assert_same(before, h.snapshot(), "after re-baking the same")
-        total = polls[0]
-        h.check(total >= 3, f"only {total} cancel polls in a {mode} bake")
-        # in the prediction, in the key writing, in the last step of the F-curves
-        for after_polls in (1, total // 2, total):
-            polls = [0]
+            def progress(f):
+                seen[0] = f
 
             def cancel():
-                polls[0] += 1
-                return polls[0] >= after_polls
+                f = seen[0]
+                return when == "first" or (when == "keys" and 0.8 < f < 1.0) or (when == "last" and f >= 1.0)
 
             h.raises(h.gdpnet.Cancelled, h.gdpnet_blender.bake, obj, FX.model, audio=FX.speech,
-                     start_frame=30, mode=mode, cancel=cancel)
-            h.assert_same(before, h.snapshot(), f"after cancelling a {mode} bake at poll {after_polls}")
+                     start_frame=30, mode=mode, progress=progress, cancel=cancel)
+            h.assert_same(before, h.snapshot(), f"after cancelling a {mode} bake at the {when} poll")
 
     # a failure while writing (here: the sound strip cannot be made) rolls back as well
     def boom(*a, **k):
@@ -188,6 +181,9 @@ def test_operators_use_the_panel_settings():
         _check_prediction(obj, rec, style=[0.5, 0.0, 0.5])
         h.check(bpy.ops.gdpnet.clear() == {"FINISHED"}, "clear operator")
         h.assert_same(before, h.snapshot(), "after the operators")
+        # with no window, invoking runs execute() (headless scripts may use INVOKE_DEFAULT)
+        h.check(bpy.ops.gdpnet.bake("INVOKE_DEFAULT") == {"FINISHED"}, "invoke without a window")
+        h.check(h.gdpnet_blender.record(obj)["start_frame"] == 5, "invoked bake")
     finally:
         h.gdpnet_blender.unregister()
 

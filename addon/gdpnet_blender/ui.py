@@ -213,13 +213,16 @@ class GDPNET_OT_bake(bpy.types.Operator):
 
     def modal(self, context, event):
         if event.type == "ESC":
-            self._cancel = True
-        if event.type != "TIMER" or self._thread.is_alive():
+            self._cancel = True  # polled by the prediction; honoured below if it has finished
+        finished = not self._thread.is_alive()
+        if not (finished and (event.type == "TIMER" or self._cancel)):
             if event.type == "TIMER":
                 context.window_manager.progress_update(int(800 * self._done / max(self._total, 1)))
             return {"RUNNING_MODAL"}
         self._finish(context)
         kind, value = self._result
+        if self._cancel:  # Esc before anything was written: nothing is written
+            kind, value = "error", self._g.Cancelled("bake cancelled")
         if kind == "error":
             if isinstance(value, self._g.Cancelled):
                 self.report({"WARNING"}, "GDPnet: bake cancelled")
