@@ -3,8 +3,8 @@
     xvfb-run -a blender --factory-startup --enable-event-simulate --python-exit-code 1 -P blender_tests/test_modal.py -- --fixtures DIR
 
 Invokes the Bake operator from a 3D viewport ('INVOKE_DEFAULT': prediction in a thread,
-progress, Esc), once to the end and once cancelled with an Esc event, draws the panel, and
-quits with exit status 1 on any failure.
+progress, Esc), once to the end (then one undo step must restore the scene) and once
+cancelled with an Esc event; quits with exit status 1 on any failure.
 """
 import os
 import shutil
@@ -61,6 +61,9 @@ def tick():
             setup()
             ctx["area"].spaces[0].show_region_ui = True
             with bpy.context.temp_override(**ctx):
+                bpy.ops.ed.undo_push(message="before the bake")
+            state["before_bake"] = h.snapshot()
+            with bpy.context.temp_override(**ctx):
                 r = bpy.ops.gdpnet.bake("INVOKE_DEFAULT")
             h.check(r == {"RUNNING_MODAL"}, f"invoke returned {r}")
             state["step"] = 1
@@ -73,7 +76,12 @@ def tick():
             ref = h.expected(FX.model, h.gdpnet.demo_head()["vertices"], 24.0, style="bob", audio=FX.speech)
             err, at = h.max_error(obj, ref, 2)
             h.check(err <= h.TOL, f"modal bake: max error {err} at frame {at}")
-            h.check(h.gdpnet_blender.clear(obj), "clear")
+            # one bake = one undo step: a single undo restores the scene before it
+            with bpy.context.temp_override(**ctx):
+                bpy.ops.ed.undo()
+            h.assert_same(state["before_bake"], h.snapshot(), "after undoing the bake")
+            obj = bpy.data.objects["head"]
+            h.check(h.gdpnet_blender.record(obj) is None, "the undone bake left its record")
             # ten minutes of input, so that the prediction is still running when Esc comes
             long = os.path.join(TMP, "long.npy")
             np.save(long, np.random.default_rng(0).normal(0, 1, (36000, 16, 40)).astype(np.float32))
