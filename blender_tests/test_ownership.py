@@ -188,4 +188,54 @@ def test_operators_use_the_panel_settings():
         h.gdpnet_blender.unregister()
 
 
+class _Layout:
+    """Stands in for bpy.types.UILayout: records what the panel draws and checks that every
+    property it shows exists."""
+
+    def __init__(self, log):
+        self.log = log
+
+    def prop(self, data, name, **kw):
+        h.check(hasattr(data, name), f"the panel draws a missing property '{name}'")
+        self.log.append(("prop", name, kw.get("text")))
+
+    def label(self, text="", **kw):
+        self.log.append(("label", text))
+
+    def operator(self, idname, **kw):
+        h.check(hasattr(bpy.ops.gdpnet, idname.split(".")[1]), f"no operator {idname}")
+        self.log.append(("operator", idname))
+
+    def row(self, **kw):
+        return self
+
+    column = box = row
+
+
+def test_panel_draws_each_state():
+    h.gdpnet_blender.register()
+    try:
+        panel = h.gdpnet_blender.ui.GDPNET_PT_panel
+        obj = h.demo_head()
+        s = bpy.context.scene.gdpnet
+
+        def draw():
+            log = []
+            panel.draw(type("P", (), {"layout": _Layout(log)})(), bpy.context)
+            return log
+
+        h.check(("label", "choose a model file") in draw(), "no hint without a model")
+        s.model_path = FX.model
+        s.style = "__MIX__"
+        log = draw()
+        h.check(("label", "4961 vertices, 60 fps, gdpnet-logmel40-v1") in log, f"model line: {log}")
+        h.check([e for e in log if e[0] == "prop" and e[2] in ("alice", "bob", "carol")], "mix weights")
+        h.gdpnet_blender.bake(obj, FX.model, audio=FX.speech, start_frame=3)
+        h.check(any(e[0] == "label" and e[1].startswith("Baked: 45 frames") for e in draw()), "bake line")
+        s.model_path = FX.path("corrupt.safetensors")
+        h.check(any(e[0] == "label" and "header is not valid JSON" in e[1] for e in draw()), "model error")
+    finally:
+        h.gdpnet_blender.unregister()
+
+
 h.main(globals())
