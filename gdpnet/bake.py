@@ -46,6 +46,7 @@ FEATURE_EXTENSIONS = (".npy", ".pkl")
 MODES = ("per-frame", "basis")
 KEY_PREFIX = "gdpnet:"
 BLENDER_FRAME_LIMIT = 1048574  # MAXFRAME of Blender 3.x/4.x
+PER_FRAME_LIMIT_BYTES = 2 << 30  # per-frame mode: refuse more shape key data than this
 DEEPSPEECH = "deepspeech"
 
 Progress = Optional[Callable[[int, int], None]]
@@ -409,6 +410,10 @@ def plan_bake(model, template, *, audio=None, features=None, subject: Optional[s
                                         progress=progress, cancel=cancel)
     _poll(cancel)  # the core polls from its calling thread's chunks only: poll here for sure
     frames = scene_frame_count(coeffs.shape[0], model.fps, scene_fps)
+    if mode == "per-frame" and frames * tmpl.shape[0] * 12 > PER_FRAME_LIMIT_BYTES:
+        raise BakeError(f"a per-frame bake of {frames} frames would store "
+                        f"{frames * tmpl.shape[0] * 12 / 2**30:.1f} GiB of shape keys; use basis mode "
+                        f"(exact too, about {model.config.num_coeffs + 1} keys)")
     if int(start_frame) + frames - 1 > BLENDER_FRAME_LIMIT:
         raise BakeError(f"the bake would end after Blender's last frame {BLENDER_FRAME_LIMIT}")
     return BakePlan(

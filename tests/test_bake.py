@@ -187,6 +187,14 @@ def test_template_and_file_errors(native, speech, tmp_path):
         bake.plan_bake(model, template, audio=speech, mode="keys")
     with pytest.raises(bake.BakeError, match="start frame"):
         bake.plan_bake(model, template, audio=speech, start_frame=1.5)
+    small = bake.PER_FRAME_LIMIT_BYTES
+    try:  # a per-frame bake above the limit (2 GiB of keys) is refused; basis mode is not
+        bake.PER_FRAME_LIMIT_BYTES = 30 * 12 * 10
+        with pytest.raises(bake.BakeError, match=r"per-frame bake of \d+ frames .* use basis mode"):
+            bake.plan_bake(model, template, audio=speech, mode="per-frame")
+        assert bake.plan_bake(model, template, audio=speech, mode="basis").num_frames > 10
+    finally:
+        bake.PER_FRAME_LIMIT_BYTES = small
 
 
 def test_styles(native):

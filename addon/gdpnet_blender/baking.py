@@ -141,6 +141,7 @@ class _Undo:
     def __init__(self, obj, scene):
         self.obj, self.scene = obj, scene
         self.keys, self.action, self.track, self.strip, self.basis = [], None, None, None, False
+        self.sequence_editor = False
 
     def rollback(self):
         key = self.obj.data.shape_keys
@@ -149,6 +150,8 @@ class _Undo:
             s = strips.get(self.strip) if strips is not None else None
             if s is not None:
                 strips.remove(s)
+        if self.sequence_editor and self.scene.sequence_editor is not None:
+            self.scene.sequence_editor_clear()
         if key is not None and key.animation_data is not None and self.track is not None:
             key.animation_data.nla_tracks.remove(self.track)  # NLA track names need not be unique
         if self.action is not None:
@@ -295,6 +298,7 @@ def apply(obj, plan, *, scene=None, add_sound=True, fit_range=False, pack_audio=
         if add_sound and plan.audio:
             if scene.sequence_editor is None:
                 scene.sequence_editor_create()
+                undo.sequence_editor = True
             length = int(math.ceil(plan.duration_s * scene_fps(scene)))
             ignore = {old["strip"]["name"]} if old and old.get("strip") else set()
             sound = _strips(scene).new_sound(STRIP, plan.audio, _free_channel(scene, plan.start_frame,
