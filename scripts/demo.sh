@@ -40,7 +40,8 @@ $PY -c "import gdpnet, sys; h = gdpnet.demo_head(); gdpnet.write_mesh(sys.argv[1
 step "bake into a .blend with its sound, and render a contact sheet"
 blender -b --factory-startup --python-exit-code 1 -P "$ROOT/scripts/bake.py" -- \
   --model "$OUT/model.safetensors" --audio "$OUT/sentence.wav" --mesh "$OUT/head.ply" \
-  --out "$OUT/demo.blend" --mode basis --preview "$OUT/contact_sheet.png"
+  --out "$OUT/demo.blend" --mode basis --fps 24 --preview "$OUT/contact_sheet.png" \
+  --engine cycles --preview-frames 12 --preview-size 200 --preview-focus mouth --preview-yaw 15
 
 step "done"
 cat <<EOF

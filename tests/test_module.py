@@ -101,6 +101,11 @@ def test_bad_model_files(tmp_path, trained):
     (tmp_path / "text.safetensors").write_text("hello, I am not a model")
     with pytest.raises(gdpnet.FormatError):
         gdpnet.Model.load(str(tmp_path / "text.safetensors"))
+    # Bytes that are not UTF-8 in the header: the message survives (escaped), naming the file.
+    hdr = b'{"__metadata__":{"a":"\xff"}}'
+    (tmp_path / "bytes.safetensors").write_bytes(len(hdr).to_bytes(8, "little") + hdr)
+    with pytest.raises(gdpnet.FormatError, match="bytes.safetensors"):
+        gdpnet.Model.load(str(tmp_path / "bytes.safetensors"))
 
 
 def test_progress_cancel_and_callback_errors(trained, data):
@@ -111,6 +116,9 @@ def test_progress_cancel_and_callback_errors(trained, data):
     with pytest.raises(gdpnet.Cancelled):
         trained.predict(data["features"], data["templates"][0], chunk_frames=40, threads=1,
                         cancel=lambda: True)
+    for threads in (1, 2):  # a short clip: thread 0 may get no chunk, cancel still counts
+        with pytest.raises(gdpnet.Cancelled):
+            trained.predict_coefficients(data["features"][:3], threads=threads, cancel=lambda: True)
 
     def boom(done, total):
         raise KeyError("from the callback")

@@ -68,6 +68,9 @@ def build_parser():
     p.add_argument("--preview-frames", type=int, default=6,
                    help="frames on the preview's contact sheet (1: a still of the middle frame)")
     p.add_argument("--preview-size", type=int, default=256, help="pixels per preview frame")
+    p.add_argument("--preview-focus", choices=("head", "mouth"), default="head",
+                   help="frame the whole mesh, or a close-up of the vertices that move most")
+    p.add_argument("--preview-yaw", type=float, default=30.0, help="camera angle around the head (degrees)")
     p.add_argument("--engine", choices=("workbench", "cycles"), default="workbench", help="preview renderer")
     p.add_argument("--alembic", metavar="ABC",
                    help="also export Alembic (a file, or a folder in a batch); skipped with a warning "
@@ -165,10 +168,17 @@ def _preview(obj, scene, rec, path, args):
     old_camera = scene.camera
     try:
         if scene.camera is None:
-            centre, radius = preview.object_bounds([obj], frames, scene)
-            made = preview.add_camera_and_lights(scene, centre, radius)
+            if args.preview_focus == "mouth":
+                centre, radius = preview.moving_bounds(obj, frames, scene)
+            else:
+                centre, radius = preview.object_bounds([obj], frames, scene)
+            made = preview.add_camera_and_lights(scene, centre, radius, yaw_deg=args.preview_yaw)
         preview.configure_render(scene, args.preview_size, args.engine)
-        preview.contact_sheet(scene, frames, path)
+        saved = preview.stamp_frame_numbers(scene) if k > 1 else {}
+        try:
+            preview.contact_sheet(scene, frames, path)
+        finally:
+            preview.restore_stamp(scene, saved)
     finally:
         preview.remove_objects(made)
         scene.camera = old_camera

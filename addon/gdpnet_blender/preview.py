@@ -34,6 +34,33 @@ def object_bounds(objects, frames=None, scene=None):
     return bounds(pts)
 
 
+def moving_bounds(obj, frames, scene=None, share=0.4, margin=1.5):
+    """(centre, radius) around the vertices that move most over ``frames`` (those whose
+    displacement range exceeds ``share`` of the largest), widened by ``margin``: a close-up
+    of the mouth for a speech bake. Falls back to the whole object when nothing moves."""
+    scene = scene or bpy.context.scene
+    co = []
+    for f in frames:
+        scene.frame_set(int(f))
+        ev = obj.evaluated_get(bpy.context.evaluated_depsgraph_get())
+        me = ev.to_mesh()
+        a = np.empty(len(me.vertices) * 3, np.float32)
+        me.vertices.foreach_get("co", a)
+        ev.to_mesh_clear()
+        co.append(a.reshape(-1, 3))
+    co = np.stack(co)
+    motion = np.linalg.norm(co.max(0) - co.min(0), axis=1)
+    if motion.max() <= 0:
+        return object_bounds([obj], frames, scene)
+    mw = np.array(obj.matrix_world, np.float64)
+    sel = motion >= share * motion.max()
+    pts = co[:, sel].reshape(-1, 3) @ mw[:3, :3].T + mw[:3, 3]
+    _, radius = bounds(pts)
+    # aim at the motion-weighted centre (the lips), not the middle of the box (the chin)
+    w = np.tile(motion[sel] ** 2, len(co))
+    return Vector((w[:, None] * pts).sum(0) / w.sum()), radius * margin
+
+
 def skin_material():
     """A skin-coloured Principled BSDF material (for Cycles; Workbench uses a single colour)."""
     mat = bpy.data.materials.new("skin")
@@ -129,6 +156,36 @@ def configure_render(scene, size, engine="workbench", samples=24, colour=(0.80, 
         scene.cycles.max_bounces = 4
 
 
+def stamp_frame_numbers(scene):
+    """Burns "Frame N" into each render (Blender's stamp, frame only). Returns the previous
+    stamp settings for restore_stamp()."""
+    r = scene.render
+    names = ["use_stamp", "stamp_font_size"] + [a for a in dir(r) if a.startswith("use_stamp_")]
+    saved = {}
+    for a in names:
+        try:
+            saved[a] = getattr(r, a)
+        except AttributeError:
+            pass
+    for a in saved:
+        if a.startswith("use_stamp_") and a not in ("use_stamp_labels",):
+            try:
+                setattr(r, a, a == "use_stamp_frame")
+            except (AttributeError, TypeError):
+                pass
+    r.use_stamp = True
+    r.stamp_font_size = max(10, r.resolution_y // 14)
+    return saved
+
+
+def restore_stamp(scene, saved):
+    for a, v in saved.items():
+        try:
+            setattr(scene.render, a, v)
+        except (AttributeError, TypeError):
+            pass
+
+
 def render_still(scene, path, frame=None):
     """Renders one frame (default: the current one) to ``path`` (PNG)."""
     if frame is not None:
@@ -151,6 +208,7 @@ def contact_sheet(scene, frames, path, columns=None):
     rows = int(math.ceil(len(frames) / columns))
     w, h = scene.render.resolution_x, scene.render.resolution_y
     sheet = np.ones((rows * h, columns * w, 4), np.float32)
+    sheet[..., :3] = 0.92  # empty tiles: the preview background
     with tempfile.TemporaryDirectory(prefix="gdpnet_preview_") as tmp:
         for i, f in enumerate(frames):
             tile = os.path.join(tmp, f"{i}.png")

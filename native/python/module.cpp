@@ -17,6 +17,8 @@
 #include <pybind11/functional.h>
 #include <pybind11/numpy.h>
 #include <pybind11/pybind11.h>
+
+#include <cstring>
 #include <pybind11/stl.h>
 
 #include <omp.h>
@@ -56,6 +58,14 @@ CancelFn wrap_cancel(const py::object& f) {
     py::gil_scoped_acquire gil;
     return bool(py::bool_(f()));
   };
+}
+
+// Messages may quote bytes from a hostile file that are not UTF-8: decode them with
+// backslash escapes rather than losing the whole message.
+void raise_error(PyObject* type, const char* what) {
+  PyObject* msg = PyUnicode_DecodeUTF8(what, Py_ssize_t(std::strlen(what)), "backslashreplace");
+  PyErr_SetObject(type, msg);
+  Py_XDECREF(msg);
 }
 
 ProgressFn wrap_progress(const py::object& f) {
@@ -188,9 +198,11 @@ PYBIND11_MODULE(_native, m) {
     try {
       if (p) std::rethrow_exception(p);
     } catch (const FormatError& e) {
-      PyErr_SetString(format_error.ptr(), e.what());
+      raise_error(format_error.ptr(), e.what());
     } catch (const Cancelled& e) {
-      PyErr_SetString(cancelled.ptr(), e.what());
+      raise_error(cancelled.ptr(), e.what());
+    } catch (const InvalidArgument& e) {
+      raise_error(PyExc_ValueError, e.what());
     }
   });
 

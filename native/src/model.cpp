@@ -165,6 +165,9 @@ void Model::run_chunks(int64_t frames, const float* features, const float* style
   const int64_t chunk = std::clamp<int64_t>((frames + 4 * threads - 1) / (4 * threads),
                                             std::min<int64_t>(32, opt.chunk_frames), opt.chunk_frames);
   const int64_t nchunks = (frames + chunk - 1) / chunk;
+  // The callbacks run on the calling thread (OpenMP thread 0) only; thread 0 may get no
+  // chunk of a short clip, so cancel is also asked before and after the parallel loop.
+  if (opt.cancel && opt.cancel()) throw Cancelled("prediction cancelled");
   std::atomic<int64_t> done{0};
   std::atomic<bool> stop{false};
   std::exception_ptr error;
@@ -195,7 +198,7 @@ void Model::run_chunks(int64_t frames, const float* features, const float* style
     }
   }
   if (error) std::rethrow_exception(error);
-  if (stop) throw Cancelled("prediction cancelled");
+  if (stop || (opt.cancel && opt.cancel())) throw Cancelled("prediction cancelled");
   if (opt.progress) opt.progress(frames, frames);
 }
 
