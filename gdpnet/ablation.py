@@ -41,13 +41,16 @@ def _say(msg: str) -> None:
     print(msg, file=sys.stderr, flush=True)
 
 
-def mean_displacement_baseline(ds: vocaset.VocaSet, train: dict) -> np.ndarray:
-    """Mean over training frames of (vertices - the frame's template): (N, 3)."""
-    acc = np.zeros((ds.num_vertices, 3), np.float64)
-    v, t, idx = train["vertices"], train["templates"], train["template_index"]
-    for s in range(0, len(v), 4096):
-        acc += (np.asarray(v[s:s + 4096], np.float64) - t[idx[s:s + 4096]]).sum(0)
-    return (acc / len(v)).astype(np.float32)
+def mean_displacement_baseline(ds: vocaset.VocaSet) -> np.ndarray:
+    """Mean over the training split's frames of (vertices - the speaker's template): (N, 3)."""
+    acc, frames = np.zeros((ds.num_vertices, 3), np.float64), 0
+    for subj, sent in ds.available("train"):
+        v = ds.sentence_vertices(subj, sent)
+        acc += (np.asarray(v, np.float64) - ds.templates[subj]).sum(0)
+        frames += len(v)
+    if frames == 0:
+        raise ValueError(f"{ds.root}: the training split has no frames")
+    return (acc / frames).astype(np.float32)
 
 
 def evaluate_baseline(ds: vocaset.VocaSet, split: str, mean_disp: np.ndarray, lips: np.ndarray) -> dict:
@@ -235,7 +238,7 @@ def run(args) -> int:
                                                   seed=seeds[0], progress=_say)
         geo["seconds"] = time.perf_counter() - t1
         _say(f"ablation: geometry latents in {geo['seconds']:.1f} s")
-    mean_disp = mean_displacement_baseline(ds, train)
+    mean_disp = mean_displacement_baseline(ds)
     baseline = {split: evaluate_baseline(ds, split, mean_disp, lips) for split in ("val", "test")}
     cross_dir = os.path.join(args.data, "cross_language")
     cross = vocaset.VocaSet(cross_dir) if os.path.isdir(cross_dir) else None

@@ -207,6 +207,10 @@ def eval_command(args) -> int:
                    progress=progress)
     print(file=sys.stderr)
     res["model"] = args.model
+    if args.baseline:
+        from . import ablation
+
+        res["baseline"] = ablation.evaluate_baseline(ds, args.split, ablation.mean_displacement_baseline(ds), lips)
     if args.json:
         print(json.dumps(res))
         return 0
@@ -215,6 +219,9 @@ def eval_command(args) -> int:
     print("speaker".ljust(28) + "".join(c.rjust(10) for c in cols))
     for subj, s in list(res["speakers"].items()) + [("mean", res["mean"])]:
         print(subj.ljust(28) + "".join(f"{s[c]:10.3f}" for c in cols))
+    if args.baseline:
+        b = res["baseline"]["mean"]
+        print("template + mean displacement".ljust(28) + f"{b['mve_mm']:10.3f}{b['lve_mm']:10.3f}")
     return 0
 
 
@@ -246,6 +253,8 @@ def add_parsers(sub) -> None:
     e.add_argument("--style", help="training identity (name or index) to condition on (default 0)")
     e.add_argument("--lips", help="FLAME_masks.json or .pkl: use its 'lips' mask for LVE")
     e.add_argument("--noise", action="store_true", help="add the noise column (Gaussian, natural, outliers)")
+    e.add_argument("--baseline", action="store_true",
+                   help="also evaluate template + the training frames' mean displacement")
     e.add_argument("--json", action="store_true")
     e.set_defaults(func=eval_command)
 

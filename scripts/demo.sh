@@ -30,7 +30,7 @@ $PY -m gdpnet synth --demo-head --out "$OUT/corpus" --subjects "${DEMO_SUBJECTS:
 step "training (variant f without the geometry constraint; see README)"
 $PY -m gdpnet train --data "$OUT/corpus" --out "$OUT/model.safetensors" --variant f --constraint none \
   --epochs "${DEMO_EPOCHS:-25}" --learning-rate 1e-3 --seed 0 --report "$OUT/train.json"
-$PY -m gdpnet eval --model "$OUT/model.safetensors" --data "$OUT/corpus" --split test
+$PY -m gdpnet eval --model "$OUT/model.safetensors" --data "$OUT/corpus" --split test --baseline
 
 step "a sentence that is not in the corpus"
 $PY -m gdpnet speak "$TEXT" --out "$OUT/sentence.wav" --voice m3

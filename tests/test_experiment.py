@@ -29,7 +29,8 @@ def test_train_then_eval(tiny, tmp_path, capsys):
     m = gdpnet.Model.load(model)
     assert m.feature_type == gdpnet.NATIVE_FEATURE_TYPE and m.num_vertices == len(gdpnet.demo_head()["vertices"])
     capsys.readouterr()
-    assert cli.main(["eval", "--model", model, "--data", tiny, "--split", "test", "--json", "--noise"]) == 0
+    assert cli.main(["eval", "--model", model, "--data", tiny, "--split", "test", "--json", "--noise",
+                     "--baseline"]) == 0
     res = json.loads(capsys.readouterr().out)
     (subj, s), = res["speakers"].items()
     assert subj == vocaset.VocaSet(tiny).corpus["split"]["test"][0]
@@ -37,6 +38,22 @@ def test_train_then_eval(tiny, tmp_path, capsys):
         assert np.isfinite(s[key]) and s[key] > 0, key
     assert res["mean"]["mve_mm"] == pytest.approx(s["mve_mm"])
     assert s["lve_mm"] ** 2 == pytest.approx(s["lve_mm2"])
+    assert res["baseline"]["mean"]["mve_mm"] > 0
+
+
+def test_mean_displacement_baseline_by_hand(tiny):
+    from gdpnet import ablation
+
+    ds = vocaset.VocaSet(tiny)
+    disp = [ds.sentence_vertices(s, q) - ds.templates[s] for s, q in ds.available("train")]
+    want = np.concatenate(disp).mean(0)
+    got = ablation.mean_displacement_baseline(ds)
+    assert np.abs(got - want).max() < 1e-7
+    res = ablation.evaluate_baseline(ds, "val", got, experiment.lip_vertices(ds))
+    (subj, sent), = ds.available("val")[:1]
+    gt = np.concatenate([ds.sentence_vertices(s, q) for s, q in ds.available("val")])
+    pred = ds.templates[subj] + got
+    assert res["mean"]["mve_mm"] == pytest.approx(1e3 * np.linalg.norm(gt - pred, axis=2).mean(), rel=1e-5)
 
 
 def test_metrics_by_hand(tiny):
