@@ -284,6 +284,9 @@ def _faces_for(ds: vocaset.VocaSet, args) -> Optional[np.ndarray]:
     """The mesh's faces: --mesh, or the demo head's / FLAME sample's when the counts match."""
     if args.mesh:
         return nat.read_mesh(args.mesh)[1]
+    beside = os.path.join(ds.root, "template.ply")  # written by gdpnet synth
+    if os.path.isfile(beside):
+        return nat.read_mesh(beside)[1]
     head = nat.demo_head()
     if len(head["vertices"]) == ds.num_vertices:
         return head["faces"]

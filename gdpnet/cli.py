@@ -42,7 +42,7 @@ def _cmd_synth(args) -> int:
 
     if args.demo_head:
         head = demo_head()
-        template, loop = head["vertices"], head["mouth_loop"]
+        template, loop, faces = head["vertices"], head["mouth_loop"], head["faces"]
     else:
         template, faces = read_mesh(args.template)
         if args.mouth_loop:
@@ -58,7 +58,7 @@ def _cmd_synth(args) -> int:
 
     info = synth.generate(template, loop, args.out, subjects=args.subjects, sentences=args.sentences,
                           seed=args.seed, language=args.language, fps=args.fps,
-                          cross_language=not args.no_cross_language, progress=progress)
+                          cross_language=not args.no_cross_language, faces=faces, progress=progress)
     print(file=sys.stderr)
     print(f"{args.out}: {len(info['speakers'])} speakers, {info['frames']} frames "
           f"in {time.perf_counter() - t0:.1f} s")

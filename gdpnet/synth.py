@@ -64,6 +64,9 @@ CROSS_LANGUAGES = {
 
 _PARTS = (_SUBJECTS, _VERBS, _OBJECTS, _PLACES, _ENDINGS)
 
+#: The template mesh written beside the corpus files (when faces are given).
+TEMPLATE_MESH = "template.ply"
+
 #: Sentence length range (seconds), as VOCASET's: longer or shorter readings are re-read faster or slower.
 MIN_SECONDS, MAX_SECONDS = 3.0, 5.0
 
@@ -188,13 +191,19 @@ def _write_corpus(out_dir: str, plan: list, templates: dict, loop: list, fps: fl
 
 def generate(template: np.ndarray, mouth_loop, out_dir: str, *, subjects: int = 12, sentences: int = 40,
              seed: int = 0, fps: float = 60.0, language: str = "en", cross_language: bool = True,
+             faces: Optional[np.ndarray] = None,
              progress: Optional[Callable[[int, int], None]] = None) -> dict:
     """Writes the corpus to ``out_dir`` and returns the corpus.json content.
 
     With ``cross_language``, ``out_dir/cross_language`` receives a second corpus in the
     same format: the test speakers (same identity shapes, variants and styles) reading
     ``CROSS_LANGUAGES`` sentences in German, French and Spanish, all in its "test" split;
-    its corpus.json has "language": "cross" and a per-sentence "languages" map."""
+    its corpus.json has "language": "cross" and a per-sentence "languages" map.
+
+    With ``faces`` (the template's triangles), ``out_dir/template.ply`` holds the template
+    mesh: the topology the geometry autoencoder (MGCN) and the heat maps need."""
+    from . import _native as nat
+
     if subjects < 3:
         raise ValueError("subjects must be at least 3 (train, validation, test)")
     if sentences < 1:
@@ -233,6 +242,9 @@ def generate(template: np.ndarray, mouth_loop, out_dir: str, *, subjects: int = 
     split = {r: [s["name"] for s in speakers if s["role"] == r] for r in ("train", "val", "test")}
     total = 2 * (len(plan) + (len(cross_plan) if cross_language else 0))
     base = {"format": "gdpnet-synthetic-corpus", "version": 1, "seed": seed, "fps": fps}
+    if faces is not None:
+        os.makedirs(out_dir, exist_ok=True)
+        nat.write_mesh(os.path.join(out_dir, TEMPLATE_MESH), template, np.ascontiguousarray(faces, np.int32))
     info = _write_corpus(out_dir, plan, templates, loop, fps,
                          dict(base, language=language, split=split, speakers=speakers), progress, 0, total)
     if cross_language:

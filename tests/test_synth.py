@@ -13,7 +13,8 @@ from gdpnet import synth, vocaset
 def corpus(tmp_path_factory):
     head = gdpnet.demo_head()
     out = str(tmp_path_factory.mktemp("corpus"))
-    info = synth.generate(head["vertices"], head["mouth_loop"], out, subjects=4, sentences=4, seed=5)
+    info = synth.generate(head["vertices"], head["mouth_loop"], out, subjects=4, sentences=4, seed=5,
+                          faces=head["faces"])
     return out, info, head
 
 
@@ -28,6 +29,8 @@ def test_files_and_split(corpus):
     held = {t for s in split["val"] + split["test"] for t in info["texts"][s].values()}
     assert train_texts and held and not (train_texts & held)
     assert info["lip_vertices"]
+    v, f = gdpnet.read_mesh(os.path.join(out, synth.TEMPLATE_MESH))
+    assert np.array_equal(v, head["vertices"]) and np.array_equal(f, head["faces"])
     ds = vocaset.VocaSet(out)
     durations = [len(a["audio"]) / a["sample_rate"] for per in ds.raw_audio.values() for a in per.values()]
     assert min(durations) >= 3.0 and max(durations) <= 5.0, (min(durations), max(durations))
