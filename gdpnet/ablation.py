@@ -235,7 +235,8 @@ def run(args) -> int:
     if any(COMPONENTS[v][0] or COMPONENTS[v][1] for v in variants):
         t1 = time.perf_counter()
         train["rhat"], geo = geometry.latents_for(ds, train, os.path.join(args.out, "mgcn.safetensors"),
-                                                  seed=seeds[0], progress=_say)
+                                                  seed=seeds[0], progress=_say, mesh=args.mesh,
+                                                  threads=args.threads)
         geo["seconds"] = time.perf_counter() - t1
         _say(f"ablation: geometry latents in {geo['seconds']:.1f} s")
     mean_disp = mean_displacement_baseline(ds)

@@ -89,16 +89,22 @@ def train_command(args) -> int:
                           fps=corpus_fps(ds), **options)
     if args.constraint:
         tc.constraint = nat.parse_constraint(args.constraint)
-    if tc.constraint != nat.Constraint.NONE and "rhat" not in train:
-        raise ValueError(f"variant '{args.variant}' trains with the {tc.constraint.name} constraint, which needs "
-                         "the geometry latent r_hat of every training frame; it is not available for this data "
-                         "(use --constraint none, or a variant without a constraint: a)")
     if args.resume:
         trainer = nat.Trainer.resume(args.resume, args.epochs)
+        tc = trainer.train_config
     else:
         if args.checkpoint:
             tc.checkpoint_path = args.checkpoint
         trainer = nat.Trainer(mc, tc, ds.train_subjects)
+    geo = {}
+    if tc.constraint != nat.Constraint.NONE:
+        from . import geometry
+
+        t_geo = time.perf_counter()
+        train["rhat"], geo = geometry.latents_for(ds, train, args.mgcn, seed=tc.seed, mesh=args.mesh,
+                                                  threads=args.threads)
+        geo["seconds"] = time.perf_counter() - t_geo
+    if not args.resume:
         trainer.initialize(train)
     width = len(str(args.epochs))
 
@@ -116,12 +122,13 @@ def train_command(args) -> int:
     model.save(args.out)
     summary = dict(model=args.out, variant=args.variant, constraint=tc.constraint.name, epochs=trainer.epoch,
                    completed=bool(done), frames=int(len(train["features"])), load_s=round(load_s, 2),
-                   train_s=round(train_s, 2), history=trainer.history)
+                   train_s=round(train_s, 2), geometry=geo, history=trainer.history)
     if args.report:
         with open(args.report, "w") as f:
             json.dump(summary, f, indent=1)
     print(f"{args.out}: variant {args.variant}, {trainer.epoch} epochs on {summary['frames']} frames "
-          f"in {train_s:.1f} s (data {load_s:.1f} s)")
+          f"in {train_s:.1f} s (data {load_s:.1f} s" + (f", geometry latents {geo['seconds']:.1f} s" if geo else "")
+          + ")")
     return 0
 
 
@@ -243,6 +250,8 @@ def add_parsers(sub) -> None:
     t.add_argument("--checkpoint", help="write a resumable checkpoint here during training")
     t.add_argument("--resume", help="resume from this checkpoint")
     t.add_argument("--no-validation", action="store_true")
+    t.add_argument("--mesh", help="mesh with the data's topology for the MGCN (default: DIR/template.ply)")
+    t.add_argument("--mgcn", help="MGCN file: reused when it exists, else the trained one is saved there")
     t.add_argument("--report", help="write a JSON summary (history, times) here")
     t.set_defaults(func=train_command)
 

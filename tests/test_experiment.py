@@ -77,11 +77,11 @@ def test_metrics_by_hand(tiny):
     assert res["mean"]["lve_mm2"] == pytest.approx(1e6 * lve / frames, rel=1e-5)
 
 
-def test_constrained_variant_without_rhat_is_refused(tiny, tmp_path, capsys):
+def test_constrained_variant_needs_the_topology(tiny, tmp_path, capsys):
     rc = cli.main(["train", "--data", tiny, "--out", str(tmp_path / "m.safetensors"), "--variant", "f",
-                   "--epochs", "1"])
+                   "--epochs", "1", "--mesh", str(tmp_path / "missing.ply")])
     assert rc != 0
-    assert "r_hat" in capsys.readouterr().err
+    assert "mesh's faces" in capsys.readouterr().err
     assert not os.path.exists(tmp_path / "m.safetensors")
 
 
