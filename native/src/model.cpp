@@ -40,17 +40,31 @@ std::string shape_str(const std::vector<int64_t>& s) {
   return out + "]";
 }
 
+namespace {
+std::vector<ParamInfo> present_tensors(const ParamLayout& layout) {
+  std::vector<ParamInfo> out;
+  for (int i : layout.present()) out.push_back(layout[i]);
+  return out;
+}
+}  // namespace
+
 void put_params(st::File& f, const ParamLayout& layout, const std::string& prefix, const float* buf) {
-  for (int i : layout.present()) {
-    const ParamInfo& p = layout[i];
-    f.tensors[prefix + p.name] = st::Tensor{p.shape, std::vector<float>(buf + p.offset, buf + p.offset + p.size)};
-  }
+  put_params(f, present_tensors(layout), prefix, buf);
 }
 
 void take_params(const st::File& f, const ParamLayout& layout, const std::string& prefix, float* buf,
                  const std::string& what) {
-  for (int i : layout.present()) {
-    const ParamInfo& p = layout[i];
+  take_params(f, present_tensors(layout), prefix, buf, what);
+}
+
+void put_params(st::File& f, const std::vector<ParamInfo>& tensors, const std::string& prefix, const float* buf) {
+  for (const ParamInfo& p : tensors)
+    f.tensors[prefix + p.name] = st::Tensor{p.shape, std::vector<float>(buf + p.offset, buf + p.offset + p.size)};
+}
+
+void take_params(const st::File& f, const std::vector<ParamInfo>& tensors, const std::string& prefix, float* buf,
+                 const std::string& what) {
+  for (const ParamInfo& p : tensors) {
     const std::string name = prefix + p.name;
     auto it = f.tensors.find(name);
     if (it == f.tensors.end()) throw FormatError(what + ": tensor '" + name + "' is missing");

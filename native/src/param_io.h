@@ -20,6 +20,11 @@ void put_params(st::File& f, const ParamLayout& layout, const std::string& prefi
 void take_params(const st::File& f, const ParamLayout& layout, const std::string& prefix,
                  float* buf, const std::string& what);
 
+/// The same for an explicit list of tensors (e.g. the MGCN's layout).
+void put_params(st::File& f, const std::vector<ParamInfo>& tensors, const std::string& prefix, const float* buf);
+void take_params(const st::File& f, const std::vector<ParamInfo>& tensors, const std::string& prefix,
+                 float* buf, const std::string& what);
+
 /// Metadata value `key`; FormatError "<what>: not a GDPnet <kind> (metadata '<key>' is
 /// missing)" when absent. kind: "model" or "checkpoint".
 const std::string& meta_field(const st::File& f, const char* key, const std::string& what,
