@@ -20,3 +20,7 @@ endif()
 # Benchmark of the bounded-memory PCA at VOCASET scale (not a test: prints JSON lines).
 add_executable(gdpnet_bench_pca ${CMAKE_CURRENT_SOURCE_DIR}/bench_pca_main.cpp)
 target_link_libraries(gdpnet_bench_pca PRIVATE gdpnet_core)
+
+# Benchmark of the MGCN geometry autoencoder at VOCASET scale (prints JSON lines).
+add_executable(gdpnet_bench_mgcn ${CMAKE_CURRENT_SOURCE_DIR}/bench_mgcn_main.cpp)
+target_link_libraries(gdpnet_bench_mgcn PRIVATE gdpnet_core)

@@ -10,6 +10,9 @@ adds the command line (``python3 -m gdpnet``) and small Python helpers.
 try:
     from ._native import (  # noqa: F401
         MODEL_FORMAT_VERSION,
+        MGCN,
+        MGCNConfig,
+        MeshHierarchy,
         MouthRig,
         articulation_track,
         NATIVE_FEATURE_TYPE,
@@ -50,7 +53,7 @@ except ImportError as exc:  # pragma: no cover - only without a build
 from .training import make_configs, train  # noqa: E402,F401
 
 __all__ = [
-    "MODEL_FORMAT_VERSION", "MouthRig", "articulation_track", "NATIVE_FEATURE_TYPE", "add_impulses", "add_white_noise",
+    "MODEL_FORMAT_VERSION", "MGCN", "MGCNConfig", "MeshHierarchy", "MouthRig", "articulation_track", "NATIVE_FEATURE_TYPE", "add_impulses", "add_white_noise",
     "audio_features", "boundary_loops", "find_mouth_loop", "coloured_noise", "decode_audio", "demo_head", "mix_noise", "resample", "samples_features",
     "synthesize", "Cancelled", "Constraint", "FormatError", "Model", "ModelConfig",
     "TrainConfig", "Trainer", "__version__", "apply_variant", "make_configs", "max_threads",

@@ -13,7 +13,8 @@ target_compile_definitions(gdpnet_core PUBLIC GDPNET_VERSION="${PROJECT_VERSION}
 if(GDPNET_BUILD_PYTHON)
   set(PYBIND11_FINDPYTHON ON)
   find_package(pybind11 REQUIRED CONFIG)
-  pybind11_add_module(_native MODULE ${CMAKE_CURRENT_SOURCE_DIR}/python/module.cpp)
+  pybind11_add_module(_native MODULE ${CMAKE_CURRENT_SOURCE_DIR}/python/module.cpp
+                    ${CMAKE_CURRENT_SOURCE_DIR}/python/mgcn_bindings.cpp)
   target_link_libraries(_native PRIVATE gdpnet_core)
   target_compile_options(_native PRIVATE ${GDPNET_WARNINGS})
   # In-tree build: the module lands inside the package at the repository root, so

@@ -178,6 +178,8 @@ py::array_t<float> copy_array(const float* data, std::vector<py::ssize_t> shape)
 
 }  // namespace
 
+void register_mgcn(py::module_& m);  // native/python/mgcn_bindings.cpp
+
 PYBIND11_MODULE(_native, m) {
   m.doc() = "GDPnet native core (C++): network, training, inference, model files.";
   m.attr("__version__") = GDPNET_VERSION;
@@ -666,4 +668,5 @@ PYBIND11_MODULE(_native, m) {
       }, py::arg("vertices"), py::arg("faces"),
       "The mouth's boundary loop of a y-up, +z-facing head (vertex indices); ValueError when there is none.");
   m.def("max_threads", [] { return omp_get_max_threads(); }, "OpenMP threads used by default.");
+  register_mgcn(m);
 }

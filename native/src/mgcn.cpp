@@ -224,36 +224,40 @@ void MGCNNet<T>::init_params(uint64_t seed, T* params) const {
 }
 
 template <typename T>
-void MGCNNet<T>::resize(MGCNActs<T>& a, int B) const {
-  if (a.capacity >= B) return;
+void MGCNNet<T>::resize(MGCNActs<T>& a, int B, Use use) const {
+  if (a.capacity >= B && a.use == int(use)) return;
   const MGCNLayout& lay = *layout_;
   const int L = int(cfg_.filters.size()), C = int(cfg_.orders.size());
   const int F = cfg_.filters.back();
+  const bool enc = use != Use::Decode, dec = use != Use::Encode, train = use == Use::Train;
+  auto sized = [](AVec<T>& v, int64_t n, bool need) { v.assign(need ? size_t(n) : 0, T(0)); };
+  a = MGCNActs<T>{};
   a.capacity = B;
-  a.x.assign(size_t(sizes_[0]) * B * 3, T(0));
+  a.use = int(use);
+  sized(a.x, int64_t(sizes_[0]) * B * 3, enc);
   a.col.assign(size_t(C), {});
   a.a.assign(size_t(C), {});
   a.h.assign(size_t(C), {});
   int64_t max_col = 0, max_feat = int64_t(sizes_[0]) * B * 3;
-  for (int c = 0; c < C; ++c)
+  for (int c = 0; c < C && enc; ++c)
     for (int l = 0; l < L; ++l) {
       const int64_t n = int64_t(sizes_[size_t(l)]) * B, f = cfg_.filters[size_t(l)];
-      a.col[size_t(c)].emplace_back(size_t(n * cfg_.orders[size_t(c)] * lay.enc_in[size_t(l)]));
+      a.col[size_t(c)].emplace_back(l == 0 ? 0 : size_t(n * cfg_.orders[size_t(c)] * lay.enc_in[size_t(l)]));
       a.a[size_t(c)].emplace_back(size_t(n * f));
       a.h[size_t(c)].emplace_back(size_t(int64_t(sizes_[size_t(l) + 1]) * B * f));
       max_col = std::max<int64_t>(max_col, int64_t(a.col[size_t(c)].back().size()));
       max_feat = std::max({max_feat, n * f, n * lay.enc_in[size_t(l)]});
     }
+  const int64_t kmax = *std::max_element(cfg_.orders.begin(), cfg_.orders.end());
+  sized(a.col0, int64_t(sizes_[0]) * B * kmax * 3, enc);
+  sized(a.tmp0, int64_t(sizes_[0]) * B * kmax * 3, enc);
   const int64_t nl = int64_t(sizes_[size_t(L)]) * B;
-  a.z.assign(size_t(nl * F), T(0));
-  a.g.assign(size_t(nl * F), T(0));
-  a.zf.assign(size_t(B) * lay.flat, T(0));
-  a.gf.assign(size_t(B) * lay.flat, T(0));
-  a.r.assign(size_t(B) * cfg_.latent, T(0));
-  a.u.clear();
-  a.col_dec.clear();
-  a.out.clear();
-  for (int l = 0; l < L; ++l) {
+  sized(a.z, nl * F, enc);
+  sized(a.zf, int64_t(B) * lay.flat, enc);
+  sized(a.r, int64_t(B) * cfg_.latent, true);
+  sized(a.g, nl * F, dec);
+  sized(a.gf, int64_t(B) * lay.flat, dec);
+  for (int l = 0; l < L && dec; ++l) {
     const int64_t n = int64_t(sizes_[size_t(l)]) * B;
     a.u.emplace_back(size_t(n * lay.dec_in[size_t(l)]));
     a.col_dec.emplace_back(size_t(n * cfg_.decoder_order * lay.dec_in[size_t(l)]));
@@ -262,13 +266,13 @@ void MGCNNet<T>::resize(MGCNActs<T>& a, int B) const {
     max_feat = std::max({max_feat, n * lay.dec_in[size_t(l)], n * lay.dec_out[size_t(l)],
                          int64_t(sizes_[size_t(l) + 1]) * B * lay.dec_in[size_t(l)]});
   }
-  a.dA.assign(size_t(max_feat), T(0));
-  a.dB.assign(size_t(max_feat), T(0));
-  a.dcol.assign(size_t(max_col), T(0));
-  a.dz.assign(size_t(nl * F), T(0));
-  a.dzf.assign(size_t(B) * lay.flat, T(0));
-  a.dgf.assign(size_t(B) * lay.flat, T(0));
-  a.dr.assign(size_t(B) * cfg_.latent, T(0));
+  sized(a.dA, max_feat, train);
+  sized(a.dB, max_feat, train);
+  sized(a.dcol, max_col, train);
+  sized(a.dz, nl * F, train);
+  sized(a.dzf, int64_t(B) * lay.flat, train);
+  sized(a.dgf, int64_t(B) * lay.flat, train);
+  sized(a.dr, int64_t(B) * cfg_.latent, train);
 }
 
 namespace {
@@ -291,14 +295,21 @@ void MGCNNet<T>::encode(const T* P, int B, const T* x, MGCNActs<T>& a) const {
   const int L = int(cfg_.filters.size()), C = int(cfg_.orders.size()), F = cfg_.filters.back();
   const auto& t = lay.tensors();
   std::copy(x, x + int64_t(sizes_[0]) * B * 3, a.x.begin());
+  // Level 0: every column's input is x, so the Chebyshev basis T_0..T_{K_max-1} is shared.
+  const int kmax = *std::max_element(cfg_.orders.begin(), cfg_.orders.end());
+  layers::cheb_basis(ChebConvShape{sizes_[0], B, 3, cfg_.filters[0], kmax}, lap_[0], a.x.data(), a.col0.data(),
+                     a.tmp0.data());
   for (int c = 0; c < C; ++c) {
     const T* in = a.x.data();
     for (int l = 0; l < L; ++l) {
       const ChebConvShape s{sizes_[size_t(l)], B, lay.enc_in[size_t(l)], cfg_.filters[size_t(l)], cfg_.orders[size_t(c)]};
       T* act = a.a[size_t(c)][size_t(l)].data();
-      layers::cheb_conv_forward(s, lap_[size_t(l)], in, P + t[size_t(lay.enc_w[size_t(c)][size_t(l)])].offset,
-                                P + t[size_t(lay.enc_b[size_t(c)][size_t(l)])].offset,
-                                a.col[size_t(c)][size_t(l)].data(), act);
+      const T* w = P + t[size_t(lay.enc_w[size_t(c)][size_t(l)])].offset;
+      const T* b = P + t[size_t(lay.enc_b[size_t(c)][size_t(l)])].offset;
+      if (l == 0)
+        layers::cheb_filter(s, a.col0.data(), kmax, w, b, act);
+      else
+        layers::cheb_conv_forward(s, lap_[size_t(l)], in, w, b, a.col[size_t(c)][size_t(l)].data(), act);
       layers::activation_forward(Activation::ReLU, s.out_size(), act);
       layers::graph_pool_forward(down_[size_t(l)], B, s.c_out, act, a.h[size_t(c)][size_t(l)].data());
       in = a.h[size_t(c)][size_t(l)].data();
@@ -387,6 +398,7 @@ double MGCNNet<T>::loss_and_grad(const T* P, int B, const T* x, T loss_scale, MG
   for (int c = 0; c < C; ++c) mean += w[size_t(c)] * dw[size_t(c)];
   for (int c = 0; c < C; ++c) dalpha[c] += cfg_.softmax_fusion ? w[size_t(c)] * (dw[size_t(c)] - mean) : dw[size_t(c)];
   // Encoder columns, level L-1 down to 0: cur = dL/d(h_{l+1}) in dA.
+  const int kmax = *std::max_element(cfg_.orders.begin(), cfg_.orders.end());
   for (int c = 0; c < C; ++c) {
     for (int64_t i = 0; i < nz; ++i) a.dA[size_t(i)] = w[size_t(c)] * a.dz[size_t(i)];
     for (int l = L - 1; l >= 0; --l) {
@@ -394,15 +406,16 @@ double MGCNNet<T>::loss_and_grad(const T* P, int B, const T* x, T loss_scale, MG
       std::fill_n(a.dB.begin(), s.out_size(), T(0));
       layers::graph_pool_backward(down_t_[size_t(l)], B, s.c_out, a.dA.data(), a.dB.data());
       layers::activation_backward(Activation::ReLU, s.out_size(), a.a[size_t(c)][size_t(l)].data(), a.dB.data());
-      T* din = nullptr;
-      if (l > 0) {
-        std::fill_n(a.dA.begin(), s.in_size(), T(0));
-        din = a.dA.data();
+      T* dw = G + t[size_t(lay.enc_w[size_t(c)][size_t(l)])].offset;
+      T* db = G + t[size_t(lay.enc_b[size_t(c)][size_t(l)])].offset;
+      if (l == 0) {  // the input needs no gradient
+        layers::cheb_filter_backward(s, a.dB.data(), a.col0.data(), kmax, dw, db);
+        continue;
       }
+      std::fill_n(a.dA.begin(), s.in_size(), T(0));
       layers::cheb_conv_backward(s, lap_[size_t(l)], a.dB.data(), a.col[size_t(c)][size_t(l)].data(),
-                                 P + t[size_t(lay.enc_w[size_t(c)][size_t(l)])].offset, a.dcol.data(), din,
-                                 G + t[size_t(lay.enc_w[size_t(c)][size_t(l)])].offset,
-                                 G + t[size_t(lay.enc_b[size_t(c)][size_t(l)])].offset);
+                                 P + t[size_t(lay.enc_w[size_t(c)][size_t(l)])].offset, a.dcol.data(), a.dA.data(),
+                                 dw, db);
     }
   }
   return sum;
@@ -627,7 +640,7 @@ void MGCN::encode(const FrameSource& src, float* out, int threads, int chunk, co
   for_chunks<State>(
       src.frames, chunk, thread_count(threads), progress, cancel, "MGCN encoding",
       [&](State& st) {
-        net_->resize(st.act, chunk);
+        net_->resize(st.act, chunk, MGCNNet<float>::Use::Encode);
         st.tmp.assign(size_t(chunk * n3), 0.f);
         st.x.assign(size_t(chunk * n3), 0.f);
       },
@@ -649,7 +662,7 @@ void MGCN::decode(int64_t frames, const float* latents, float* out, int threads)
   };
   for_chunks<State>(
       frames, chunk, thread_count(threads), nullptr, nullptr, "MGCN decoding",
-      [&](State& st) { net_->resize(st.act, chunk); },
+      [&](State& st) { net_->resize(st.act, chunk, MGCNNet<float>::Use::Decode); },
       [&](int64_t begin, int b, State& st) {
         net_->decode(params_.data(), b, latents + begin * latent, st.act);
         float* o = out + begin * n3;

@@ -34,7 +34,9 @@ struct MGCNConfig {
   std::vector<int> orders{2, 4, 6};          ///< Chebyshev order K of every encoder column
   std::vector<int> filters{16, 16, 16, 32};  ///< encoder filters per level (L = size, needs L+1 levels)
   int latent = 64;                           ///< size of r_hat
-  int decoder_order = 6;                     ///< K of the decoder's convolutions (one column)
+  /// K of the decoder's convolutions (one column). 3, not COMA's 6: a third faster
+  /// training step at the same reconstruction error here (docs/mgcn.md).
+  int decoder_order = 3;
   bool softmax_fusion = true;                ///< w = softmax(alpha) (alpha = 0: equal); false: w = alpha (1/C)
   /// Throws InvalidArgument naming the field.
   void validate() const;
@@ -106,9 +108,10 @@ class MGCNLayout {
 /// Forward/backward buffers for a batch of up to `capacity` frames.
 template <typename T>
 struct MGCNActs {
-  int capacity = 0;
+  int capacity = 0, use = -1;
   AVec<T> x;                                   ///< (N_0, B, 3) normalised input
-  std::vector<std::vector<AVec<T>>> col, a, h;  ///< [column][level]: cheb basis, relu out, pooled
+  AVec<T> col0, tmp0;                          ///< (N_0, B, K_max, 3) level-0 basis shared by the columns, scratch
+  std::vector<std::vector<AVec<T>>> col, a, h;  ///< [column][level]: cheb basis (empty at level 0), relu out, pooled
   AVec<T> z, zf, r, gf;                        ///< (N_L,B,F), (B,N_L*F), (B,latent), (B,N_L*F)
   AVec<T> g;                                   ///< (N_L, B, F) decoder input
   std::vector<AVec<T>> u, col_dec, out;        ///< decoder [level]: upsampled in, basis, conv out
@@ -128,7 +131,10 @@ class MGCNNet {
   /// Glorot-uniform weights (fan_in = K*C_in for convolutions), zero biases, alpha = 0
   /// (softmax) or 1/C (plain), from a seeded generator.
   void init_params(uint64_t seed, T* params) const;
-  void resize(MGCNActs<T>& act, int batch) const;
+  /// What a buffer set is for: encode only, decode only, or training (everything).
+  enum class Use { Encode, Decode, Train };
+  /// Sizes `act` for `batch` frames (no-op when it is large enough for that use).
+  void resize(MGCNActs<T>& act, int batch, Use use = Use::Train) const;
 
   /// x (N_0, B, 3) normalised frames, vertex-major -> act.r (B, latent).
   void encode(const T* params, int batch, const T* x, MGCNActs<T>& act) const;

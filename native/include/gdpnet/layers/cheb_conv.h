@@ -27,6 +27,21 @@ struct ChebConvShape {
   int64_t weight_size() const { return int64_t(order) * c_in * c_out; }
 };
 
+/// The two halves of the forward pass, for callers that share one basis between
+/// filters of different orders (the MGCN's encoder columns at level 0):
+///   cheb_basis:  x (N, B, C_in) -> col (N, B, K, C_in) = T_0..T_{K-1}. With scratch
+///                (col_size() values) and C_in < 8, the recursion runs on contiguous
+///                (N, B*C_in) slices in scratch and is interleaved afterwards (faster).
+///   cheb_filter: out (N, B, C_out) = bias + col[:, :, :K, :] w, where col's rows hold
+///                col_order >= K blocks (leading K*C_in of every col_order*C_in values).
+template <typename T>
+void cheb_basis(const ChebConvShape& s, const Csr<T>& L, const T* x, T* col, T* scratch = nullptr);
+template <typename T>
+void cheb_filter(const ChebConvShape& s, const T* col, int col_order, const T* w, const T* bias, T* out);
+/// Weight and bias part of the backward pass for cheb_filter: ADDS into dw, dbias.
+template <typename T>
+void cheb_filter_backward(const ChebConvShape& s, const T* dout, const T* col, int col_order, T* dw, T* dbias);
+
 /// x (N, B, C_in), w (K*C_in, C_out), bias (C_out) or null -> out (N, B, C_out);
 /// col (N, B, K, C_in) receives T_0..T_{K-1}.
 template <typename T>
