@@ -24,6 +24,14 @@ inline std::vector<double> random_vector(size_t n, uint64_t seed, double lo = -1
   return v;
 }
 
+/// <a, b>: for a layer y = f(x, w), the scalar L = <y, R> with a fixed random R has
+/// dL/dy = R, so a layer's backward is checked by feeding R as dy.
+inline double dot(const std::vector<double>& a, const std::vector<double>& b) {
+  double s = 0;
+  for (size_t i = 0; i < a.size(); ++i) s += a[i] * b[i];
+  return s;
+}
+
 struct GradCheckReport {
   double rel_error = 0;   ///< ||analytic - numeric|| / max(||analytic||, ||numeric||, tiny)
   double max_abs = 0;     ///< largest |analytic - numeric|

@@ -17,15 +17,8 @@ using namespace gdpnet::layers;
 using gdpnet::testing::expect_gradient;
 using gdpnet::testing::numeric_check;
 using gdpnet::testing::random_vector;
+using gdpnet::testing::dot;
 using Vec = std::vector<double>;
-
-namespace {
-double dot(const Vec& a, const Vec& b) {
-  double s = 0;
-  for (size_t i = 0; i < a.size(); ++i) s += a[i] * b[i];
-  return s;
-}
-}  // namespace
 
 // For a layer y = f(x, w), the scalar L = <y, R> with a fixed random R has dL/dy = R.
 TEST(GradCheck, Conv1dInputWeightsBias) {

@@ -21,13 +21,9 @@ using gdpnet::testing::numeric_check;
 using gdpnet::testing::random_vector;
 using Vec = std::vector<double>;
 
-namespace {
+using gdpnet::testing::dot;
 
-double dot(const Vec& a, const Vec& b) {
-  double s = 0;
-  for (size_t i = 0; i < a.size(); ++i) s += a[i] * b[i];
-  return s;
-}
+namespace {
 
 /// A bumpy height field on an nx by ny grid, two triangles per cell.
 mesh::Mesh grid_mesh(int nx, int ny) {
@@ -340,6 +336,7 @@ TEST(MGCN, TrainsEncodesDecodesAndRoundTrips) {
   opt.epochs = 25;
   opt.batch = 16;
   opt.learning_rate = 3e-3;
+  opt.lr_decay = 1.0;
   int calls = 0;
   const std::vector<double> hist = m.train(src, opt, [&](const MGCNProgress&) { ++calls; });
   ASSERT_EQ(hist.size(), 25u);
@@ -447,4 +444,15 @@ TEST(MGCN, LoaderRefusesTruncatedAndLyingFiles) {
   other.replace(fmt, 11, "gdpnet-xxxx");
   expect_refused(other, "format");
   std::filesystem::remove(path);
+}
+
+TEST(ChebConv, ContiguousBasisPathMatches) {
+  const mesh::MeshHierarchy h = hierarchy_of(grid_mesh(7, 6), {2});
+  const Csr<double> L(h.levels[0].laplacian);
+  const ChebConvShape s{L.rows, 3, 3, 2, 5};
+  const Vec x = random_vector(size_t(s.in_size()), 11);
+  Vec a(size_t(s.col_size())), b(size_t(s.col_size())), scratch(size_t(s.col_size()));
+  cheb_basis(s, L, x.data(), a.data());
+  cheb_basis(s, L, x.data(), b.data(), scratch.data());
+  for (size_t i = 0; i < a.size(); ++i) EXPECT_NEAR(a[i], b[i], 1e-13) << i;
 }

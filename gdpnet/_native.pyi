@@ -175,10 +175,10 @@ class MGCN:
     @staticmethod
     def load(path: str) -> MGCN: ...
     def save(self, path: str) -> None: ...
-    def train(self, frames: npt.ArrayLike, epochs: int = 10, batch: int = 32, lr: float = 1e-3,
+    def train(self, frames: npt.ArrayLike, epochs: int = 6, batch: int = 32, lr: float = 3e-3,
               seed: int = 0, progress: Optional[Callable[[dict], None]] = None,
-              cancel: Optional[Callable[[], bool]] = None, max_frames: int = 0,
-              lr_decay: float = 1.0, threads: int = 0, templates: Optional[npt.ArrayLike] = None,
+              cancel: Optional[Callable[[], bool]] = None, max_frames: int = 8192,
+              lr_decay: float = 0.8, threads: int = 0, templates: Optional[npt.ArrayLike] = None,
               template_index: Optional[npt.ArrayLike] = None) -> list[float]: ...
     def encode(self, frames: npt.ArrayLike, templates: Optional[npt.ArrayLike] = None,
                template_index: Optional[npt.ArrayLike] = None, threads: int = 0, chunk: int = 32,

@@ -34,7 +34,7 @@ def main():
     ap.add_argument("corpus")
     ap.add_argument("--epochs", type=int, default=6)
     ap.add_argument("--batch", type=int, default=32)
-    ap.add_argument("--lr", type=float, default=1e-3)
+    ap.add_argument("--lr", type=float, default=3e-3)
     ap.add_argument("--lr-decay", type=float, default=0.8)
     ap.add_argument("--max-frames", type=int, default=8192)
     ap.add_argument("--decoder-order", type=int, default=None)
@@ -68,6 +68,10 @@ def main():
            "epochs": args.epochs, "batch": args.batch, "lr": args.lr, "lr_decay": args.lr_decay,
            "epoch_loss": [round(x, 5) for x in losses], "hierarchy_s": round(t_hier, 2),
            "train_s": round(t_train, 1), "fusion_weights": model.fusion_weights, "splits": {}}
+    # Most of the head does not move in speech: also report the vertices that do
+    # (training RMS displacement about the mean above 0.1 mm).
+    active = np.sqrt(((train - mean.reshape(1, -1, 3)) ** 2).sum(-1).mean(0)) > 1e-4
+    out["active_vertices"] = int(active.sum())
     for split in ("train", "val", "test"):
         d = train if split == "train" else split_displacements(ds, split)
         t0 = time.time()
@@ -81,6 +85,9 @@ def main():
             "mgcn_mm": round(mean_vertex_error_mm(rec, d), 4),
             "pca64_mm": round(mean_vertex_error_mm(pca_rec, d), 4),
             "mean_only_mm": round(mean_vertex_error_mm(mean.reshape(1, -1, 3), d), 4),
+            "active_mgcn_mm": round(mean_vertex_error_mm(rec[:, active], d[:, active]), 4),
+            "active_pca64_mm": round(mean_vertex_error_mm(pca_rec[:, active], d[:, active]), 4),
+            "active_mean_only_mm": round(mean_vertex_error_mm(mean.reshape(1, -1, 3)[:, active], d[:, active]), 4),
             "encode_frames_per_s": round(len(d) / t_enc, 1),
         }
     print(json.dumps(out))

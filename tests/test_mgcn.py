@@ -65,7 +65,7 @@ def test_train_encode_decode_save_load(tmp_path, head, hierarchy, small_config):
     d = frames_for(v, 64)
     m = gdpnet.MGCN(small_config, hierarchy, seed=3)
     seen = []
-    losses = m.train(d, epochs=15, batch=16, lr=5e-3, progress=seen.append)
+    losses = m.train(d, epochs=15, batch=16, lr=5e-3, lr_decay=1.0, progress=seen.append)
     assert len(losses) == 15 and losses[-1] < 0.5 * losses[0], losses
     assert seen and seen[-1]["epoch_end"] and seen[-1]["epochs"] == 15
     r = m.encode(d)

@@ -214,9 +214,11 @@ void register_mgcn(py::module_& m) {
              py::gil_scoped_release nogil;
              return s.train(p.src, o, pf, cf);
            },
-           py::arg("frames"), py::arg("epochs") = 10, py::arg("batch") = 32, py::arg("lr") = 1e-3,
+           py::arg("frames"), py::arg("epochs") = MGCNTrainOptions{}.epochs,
+           py::arg("batch") = MGCNTrainOptions{}.batch, py::arg("lr") = MGCNTrainOptions{}.learning_rate,
            py::arg("seed") = 0, py::arg("progress") = py::none(), py::arg("cancel") = py::none(),
-           py::arg("max_frames") = 0, py::arg("lr_decay") = 1.0, py::arg("threads") = 0,
+           py::arg("max_frames") = MGCNTrainOptions{}.max_frames, py::arg("lr_decay") = MGCNTrainOptions{}.lr_decay,
+           py::arg("threads") = 0,
            py::arg("templates") = py::none(), py::arg("template_index") = py::none(),
            "Adam on (F, N, 3) displacements (or vertices with templates); returns the mean loss of every epoch.")
       .def("encode",

@@ -34,8 +34,8 @@ struct MGCNConfig {
   std::vector<int> orders{2, 4, 6};          ///< Chebyshev order K of every encoder column
   std::vector<int> filters{16, 16, 16, 32};  ///< encoder filters per level (L = size, needs L+1 levels)
   int latent = 64;                           ///< size of r_hat
-  /// K of the decoder's convolutions (one column). 3, not COMA's 6: a third faster
-  /// training step at the same reconstruction error here (docs/mgcn.md).
+  /// K of the decoder's convolutions (one column). 3, not COMA's 6: the training step
+  /// is about 30% faster for 5% more reconstruction error (docs/mgcn.md).
   int decoder_order = 3;
   bool softmax_fusion = true;                ///< w = softmax(alpha) (alpha = 0: equal); false: w = alpha (1/C)
   /// Throws InvalidArgument naming the field.
@@ -46,14 +46,18 @@ struct MGCNConfig {
 };
 
 /// Options of MGCN::train.
+/// The defaults are the schedule docs/mgcn.md documents for VOCASET (8,192 frames x 6
+/// epochs = 1,536 steps of 32 frames, about 2.5 minutes on 2 cores).
 struct MGCNTrainOptions {
-  int epochs = 10;
+  int epochs = 6;
   int batch = 32;                 ///< frames per Adam step
-  double learning_rate = 1e-3;
-  double lr_decay = 1.0;          ///< learning rate multiplied by this after every epoch
+  double learning_rate = 3e-3;
+  double lr_decay = 0.8;          ///< learning rate multiplied by this after every epoch
   double beta1 = 0.9, beta2 = 0.999, adam_eps = 1e-8;
   uint64_t seed = 0;              ///< shuffling (the weights are seeded at construction)
-  int64_t max_frames = 0;         ///< > 0: train on this many frames evenly spaced over the input
+  /// > 0: train on this many frames, evenly spaced over the input (frame j * F / max_frames);
+  /// 0: every frame.
+  int64_t max_frames = 8192;
   int threads = 0;                ///< 0: OpenMP default; results depend on the thread count
   int progress_every = 10;        ///< steps between progress calls
   void validate() const;
