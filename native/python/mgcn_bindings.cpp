@@ -241,7 +241,7 @@ void register_mgcn(py::module_& m) {
              return out;
            },
            py::arg("frames"), py::arg("templates") = py::none(), py::arg("template_index") = py::none(),
-           py::arg("threads") = 0, py::arg("chunk") = 32, py::arg("progress") = py::none(),
+           py::arg("threads") = 0, py::arg("chunk") = 8, py::arg("progress") = py::none(),
            py::arg("cancel") = py::none(), "r_hat (F, latent) float32 of (F, N, 3) frames, in chunks.")
       .def("decode",
            [](const MGCN& s, const py::object& latents, int threads) {

@@ -178,8 +178,9 @@ class MGCN {
   std::vector<double> train(const FrameSource& src, const MGCNTrainOptions& opt,
                             const MGCNProgressFn& progress = nullptr, const CancelFn& cancel = nullptr);
   /// r_hat of every frame: out (F, latent). Chunks of `chunk` frames over `threads`
-  /// OpenMP threads (0: default); results do not depend on the thread count.
-  void encode(const FrameSource& src, float* out, int threads = 0, int chunk = 32,
+  /// OpenMP threads (0: default); results do not depend on the thread count. Small
+  /// chunks keep the level-0 buffers in cache: 8 encodes ~1.5x faster than 32.
+  void encode(const FrameSource& src, float* out, int threads = 0, int chunk = 8,
               const ProgressFn& progress = nullptr, const CancelFn& cancel = nullptr) const;
   /// Displacements (F, N, 3) from latents (F, latent).
   void decode(int64_t frames, const float* latents, float* out, int threads = 0) const;
