@@ -255,12 +255,14 @@ TEST(GradCheck, GraphPoolDownAndUp) {
 TEST(GradCheck, WholeMGCN) {
   const mesh::MeshHierarchy h = hierarchy_of(grid_mesh(8, 7), {2, 2});
   for (bool softmax : {true, false}) {
+    const bool tanh_latent = softmax;  // both variants of each option
     MGCNConfig c;
     c.orders = {1, 2, 3};
     c.filters = {3, 4};
     c.latent = 5;
     c.decoder_order = 3;
     c.softmax_fusion = softmax;
+    c.tanh_latent = tanh_latent;
     MGCNNet<double> net(c, h);
     const int B = 2, N = net.vertices();
     Vec p(size_t(net.layout().total()));
@@ -279,7 +281,7 @@ TEST(GradCheck, WholeMGCN) {
       Vec gg(pp.size(), 0.0);
       return net.loss_and_grad(pp.data(), B, x.data(), scale, a, gg.data()) * scale;
     };
-    expect_gradient(std::string("whole MGCN, ") + (softmax ? "softmax" : "plain") + " fusion",
+    expect_gradient(std::string("whole MGCN, ") + (softmax ? "softmax fusion, tanh" : "plain fusion, linear") + " latent",
                     numeric_check(loss, p, g, 1e-6), 1e-5);
   }
 }

@@ -161,6 +161,7 @@ class MGCNConfig:
     latent: int
     decoder_order: int
     softmax_fusion: bool
+    tanh_latent: bool
     def validate(self) -> None: ...
     def to_json(self) -> str: ...
     @staticmethod
@@ -175,7 +176,7 @@ class MGCN:
     @staticmethod
     def load(path: str) -> MGCN: ...
     def save(self, path: str) -> None: ...
-    def train(self, frames: npt.ArrayLike, epochs: int = 6, batch: int = 32, lr: float = 3e-3,
+    def train(self, frames: npt.ArrayLike, epochs: int = 8, batch: int = 32, lr: float = 3e-3,
               seed: int = 0, progress: Optional[Callable[[dict], None]] = None,
               cancel: Optional[Callable[[], bool]] = None, max_frames: int = 8192,
               lr_decay: float = 0.8, threads: int = 0, templates: Optional[npt.ArrayLike] = None,

@@ -32,12 +32,13 @@ def mean_vertex_error_mm(a, b):
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("corpus")
-    ap.add_argument("--epochs", type=int, default=6)
+    ap.add_argument("--epochs", type=int, default=8)
     ap.add_argument("--batch", type=int, default=32)
     ap.add_argument("--lr", type=float, default=3e-3)
     ap.add_argument("--lr-decay", type=float, default=0.8)
     ap.add_argument("--max-frames", type=int, default=8192)
     ap.add_argument("--decoder-order", type=int, default=None)
+    ap.add_argument("--linear-latent", action="store_true", help="COMA's linear latent instead of tanh")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--save", default=None, help="write the trained MGCN here")
     ap.add_argument("--topology", default="/work/shared/data/flame/FLAME_sample.ply",
@@ -50,6 +51,7 @@ def main():
     template = ds.templates[subj]
     _, faces = gdpnet.read_mesh(args.topology)  # the corpus shares this mesh's topology
     cfg = gdpnet.MGCNConfig()
+    cfg.tanh_latent = not args.linear_latent
     if args.decoder_order:
         cfg.decoder_order = args.decoder_order
     t0 = time.time()
@@ -78,6 +80,9 @@ def main():
         r = model.encode(d)
         t_enc = time.time() - t0
         rec = model.decode(r)
+        if split == "train":  # scale of r_hat (GDPnet's r is tanh-bounded)
+            out["rhat_std_mean"] = round(float(r.std(0).mean()), 4)
+            out["rhat_abs_max"] = round(float(np.abs(r).max()), 4)
         flat = d.reshape(len(d), -1)
         pca_rec = (mean + ((flat - mean) @ comps.T) @ comps).reshape(d.shape)
         out["splits"][split] = {

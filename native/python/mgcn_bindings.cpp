@@ -167,6 +167,7 @@ void register_mgcn(py::module_& m) {
       .def_readwrite("latent", &MGCNConfig::latent)
       .def_readwrite("decoder_order", &MGCNConfig::decoder_order)
       .def_readwrite("softmax_fusion", &MGCNConfig::softmax_fusion)
+      .def_readwrite("tanh_latent", &MGCNConfig::tanh_latent)
       .def("validate", &MGCNConfig::validate)
       .def("to_json", &MGCNConfig::to_json)
       .def_static("from_json", [](const std::string& s) { return MGCNConfig::from_json(s, "MGCNConfig JSON"); })

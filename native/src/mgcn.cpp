@@ -35,7 +35,7 @@ void MGCNConfig::validate() const {
 
 std::string MGCNConfig::to_json() const {
   return json{{"orders", orders}, {"filters", filters}, {"latent", latent}, {"decoder_order", decoder_order},
-              {"softmax_fusion", softmax_fusion}}.dump();
+              {"softmax_fusion", softmax_fusion}, {"tanh_latent", tanh_latent}}.dump();
 }
 
 MGCNConfig MGCNConfig::from_json(const std::string& text, const std::string& what) {
@@ -46,7 +46,8 @@ MGCNConfig MGCNConfig::from_json(const std::string& text, const std::string& wha
     throw FormatError(what + ": not valid JSON (" + e.what() + ")");
   }
   if (!j.is_object()) throw FormatError(what + ": expected a JSON object");
-  static const std::set<std::string> known{"orders", "filters", "latent", "decoder_order", "softmax_fusion"};
+  static const std::set<std::string> known{"orders", "filters", "latent", "decoder_order", "softmax_fusion",
+                                           "tanh_latent"};
   for (auto it = j.begin(); it != j.end(); ++it)
     if (!known.count(it.key())) throw FormatError(what + ": unknown field '" + it.key() + "'");
   MGCNConfig c;
@@ -69,9 +70,11 @@ MGCNConfig MGCNConfig::from_json(const std::string& text, const std::string& wha
   ints("filters", c.filters);
   integer("latent", c.latent);
   integer("decoder_order", c.decoder_order);
-  if (j.contains("softmax_fusion")) {
-    if (!j["softmax_fusion"].is_boolean()) throw FormatError(what + ": field 'softmax_fusion' must be a boolean");
-    c.softmax_fusion = j["softmax_fusion"].get<bool>();
+  for (auto [key, out] : {std::pair<const char*, bool*>{"softmax_fusion", &c.softmax_fusion},
+                           std::pair<const char*, bool*>{"tanh_latent", &c.tanh_latent}}) {
+    if (!j.contains(key)) continue;
+    if (!j[key].is_boolean()) throw FormatError(what + ": field '" + key + "' must be a boolean");
+    *out = j[key].get<bool>();
   }
   try {
     c.validate();
@@ -128,12 +131,6 @@ int MGCNLayout::add(const std::string& name, std::vector<int64_t> shape) {
   info_.push_back(ParamInfo{name, std::move(shape), total_, n});
   total_ += (n + 15) / 16 * 16;
   return int(info_.size()) - 1;
-}
-
-const ParamInfo& MGCNLayout::at(const std::string& name) const {
-  for (const auto& p : info_)
-    if (p.name == name) return p;
-  throw std::out_of_range("MGCN has no tensor " + name);
 }
 
 MGCNLayout::MGCNLayout(const MGCNConfig& c, const std::vector<int>& sizes) {
@@ -325,6 +322,7 @@ void MGCNNet<T>::encode(const T* P, int B, const T* x, MGCNActs<T>& a) const {
   vertex_major_to_frames(B, sizes_[size_t(L)], F, a.z.data(), a.zf.data());
   layers::linear_forward(B, lay.flat, cfg_.latent, a.zf.data(), P + t[size_t(lay.enc_fc_w)].offset,
                          P + t[size_t(lay.enc_fc_b)].offset, a.r.data());
+  if (cfg_.tanh_latent) layers::activation_forward(Activation::Tanh, int64_t(B) * cfg_.latent, a.r.data());
 }
 
 template <typename T>
@@ -378,6 +376,7 @@ double MGCNNet<T>::loss_and_grad(const T* P, int B, const T* x, T loss_scale, MG
   std::fill(a.dr.begin(), a.dr.begin() + int64_t(B) * cfg_.latent, T(0));
   layers::linear_backward(B, cfg_.latent, lay.flat, a.dgf.data(), a.r.data(), P + t[size_t(lay.dec_fc_w)].offset,
                           a.dr.data(), G + t[size_t(lay.dec_fc_w)].offset, G + t[size_t(lay.dec_fc_b)].offset);
+  if (cfg_.tanh_latent) layers::activation_backward(Activation::Tanh, int64_t(B) * cfg_.latent, a.r.data(), a.dr.data());
   std::fill(a.dzf.begin(), a.dzf.begin() + int64_t(B) * lay.flat, T(0));
   layers::linear_backward(B, lay.flat, cfg_.latent, a.dr.data(), a.zf.data(), P + t[size_t(lay.enc_fc_w)].offset,
                           a.dzf.data(), G + t[size_t(lay.enc_fc_w)].offset, G + t[size_t(lay.enc_fc_b)].offset);

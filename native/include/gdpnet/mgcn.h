@@ -7,7 +7,7 @@
 //   encoder column c (order K_c), shared hierarchy:
 //     h_0 = x;  a_l = relu(cheb_{K_c}(h_l) at level l) (N_l, f_l);  h_{l+1} = D_l a_l
 //   z   (N_L, f_{L-1}) = sum_c w_c h_L^c,  w = softmax(alpha) (or w = alpha, plain)
-//   r   (latent)       = W_e flatten(z) + b_e                  linear latent = r_hat
+//   r   (latent)       = tanh(W_e flatten(z) + b_e)            r_hat (tanh_latent; else linear)
 //   g   (N_L, f_{L-1}) = reshape(W_d r + b_d)
 //   decoder l = L-1..0: g = cheb_{K_dec}(U_l g) at level l, relu except at l = 0,
 //     channels f_{L-1} -> f_{L-2} -> ... -> f_0 -> 3
@@ -38,6 +38,10 @@ struct MGCNConfig {
   /// is about 30% faster for 5% more reconstruction error (docs/mgcn.md).
   int decoder_order = 3;
   bool softmax_fusion = true;                ///< w = softmax(alpha) (alpha = 0: equal); false: w = alpha (1/C)
+  /// r_hat = tanh(W_e z + b_e), in (-1, 1) like GDPnet's latent r (which is tanh-bounded),
+  /// so that the Huber constraint can be met; false: linear latent as in COMA (its values
+  /// then reach ~100, docs/mgcn.md).
+  bool tanh_latent = true;
   /// Throws InvalidArgument naming the field.
   void validate() const;
   std::string to_json() const;
@@ -46,10 +50,10 @@ struct MGCNConfig {
 };
 
 /// Options of MGCN::train.
-/// The defaults are the schedule docs/mgcn.md documents for VOCASET (8,192 frames x 6
-/// epochs = 1,536 steps of 32 frames, about 2.5 minutes on 2 cores).
+/// The defaults are the schedule docs/mgcn.md documents for VOCASET (8,192 frames x 8
+/// epochs = 2,048 steps of 32 frames, about 1.5 minutes on 2 cores).
 struct MGCNTrainOptions {
-  int epochs = 6;
+  int epochs = 8;
   int batch = 32;                 ///< frames per Adam step
   double learning_rate = 3e-3;
   double lr_decay = 0.8;          ///< learning rate multiplied by this after every epoch
@@ -94,8 +98,6 @@ class MGCNLayout {
   MGCNLayout(const MGCNConfig& c, const std::vector<int>& level_sizes);
   const std::vector<ParamInfo>& tensors() const { return info_; }
   int64_t total() const { return total_; }
-  /// Index of tensor `name` (throws std::out_of_range when absent).
-  const ParamInfo& at(const std::string& name) const;
   // Offsets used by the network (indices into tensors()).
   std::vector<std::vector<int>> enc_w, enc_b;  ///< [column][level]
   int fusion = -1, enc_fc_w = -1, enc_fc_b = -1, dec_fc_w = -1, dec_fc_b = -1;
