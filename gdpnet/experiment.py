@@ -102,7 +102,7 @@ def train_command(args) -> int:
 
         t_geo = time.perf_counter()
         train["rhat"], geo = geometry.latents_for(ds, train, args.mgcn, seed=tc.seed, mesh=args.mesh,
-                                                  threads=args.threads)
+                                                  threads=args.threads, epochs=args.mgcn_epochs)
         geo["seconds"] = time.perf_counter() - t_geo
     if not args.resume:
         trainer.initialize(train)
@@ -252,6 +252,7 @@ def add_parsers(sub) -> None:
     t.add_argument("--no-validation", action="store_true")
     t.add_argument("--mesh", help="mesh with the data's topology for the MGCN (default: DIR/template.ply)")
     t.add_argument("--mgcn", help="MGCN file: reused when it exists, else the trained one is saved there")
+    t.add_argument("--mgcn-epochs", type=int, default=8, help="MGCN training epochs (default 8)")
     t.add_argument("--report", help="write a JSON summary (history, times) here")
     t.set_defaults(func=train_command)
 

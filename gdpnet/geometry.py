@@ -17,8 +17,8 @@ import numpy as np
 
 from . import _native as nat
 
-#: MGCN training defaults (docs/mgcn.md): frames sampled from the training split, epochs.
-MGCN_EPOCHS = 6
+#: MGCN training defaults (docs/mgcn.md): epochs and frames sampled from the training split.
+MGCN_EPOCHS = 8
 MGCN_MAX_FRAMES = 8192
 
 

@@ -15,7 +15,7 @@ def tiny(tmp_path_factory):
     head = gdpnet.demo_head()
     out = str(tmp_path_factory.mktemp("tiny"))
     synth.generate(head["vertices"], head["mouth_loop"], out, subjects=3, sentences=2, seed=1,
-                   cross_language=False)
+                   cross_language=False, faces=head["faces"])
     return out
 
 
@@ -107,3 +107,19 @@ def test_speak_writes_a_wav(tmp_path):
         assert w.getnchannels() == 1 and w.getsampwidth() == 2 and w.getnframes() > 0.5 * w.getframerate()
     x, rate = gdpnet.decode_audio(out)
     assert rate == 16000 and np.abs(x).max() > 0.05
+
+
+def test_variant_f_trains_with_geometry_latents(tiny, tmp_path):
+    model, mgcn, report = (str(tmp_path / n) for n in ("f.safetensors", "mgcn.safetensors", "r.json"))
+    assert cli.main(["train", "--data", tiny, "--out", model, "--variant", "f", "--epochs", "1",
+                     "--mgcn", mgcn, "--mgcn-epochs", "1", "--report", report]) == 0
+    rep = json.load(open(report))
+    assert rep["constraint"] == "HSIC" and rep["geometry"]["frames"] == rep["frames"]
+    assert os.path.exists(mgcn) and np.isfinite(rep["history"][0]["loss"])
+    # the saved MGCN is reused: same latents, so the same model
+    again = str(tmp_path / "f2.safetensors")
+    assert cli.main(["train", "--data", tiny, "--out", again, "--variant", "f", "--epochs", "1",
+                     "--mgcn", mgcn, "--report", report]) == 0
+    assert json.load(open(report))["geometry"]["mgcn"].startswith("loaded")
+    a, b = gdpnet.Model.load(model).parameters(), gdpnet.Model.load(again).parameters()
+    assert all(np.array_equal(a[k], b[k]) for k in a)
