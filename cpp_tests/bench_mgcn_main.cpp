@@ -11,8 +11,8 @@
 //   {"name":"mgcn_hierarchy_s", ...}       build_hierarchy wall time
 //   {"name":"mgcn_train_ms_per_step", ...}  one Adam step of `batch` frames
 //   {"name":"mgcn_encode_frames_per_s", ...}
-//   {"name":"mgcn_vocaset_estimate_s", ...} 82,000 frames encoded + the documented
-//                                          training schedule (docs/mgcn.md)
+//   {"name":"mgcn_vocaset_train_estimate_s", ...}  the default training schedule
+//   {"name":"mgcn_vocaset_encode_estimate_s", ...} 82,000 frames encoded
 //   {"name":"mgcn_peak_mib", ...}          peak resident set (VmHWM)
 #include "gdpnet/demo_head.h"
 #include "gdpnet/mesh.h"
@@ -117,8 +117,9 @@ int main(int argc, char** argv) {
   model.encode(FrameSource{enc_frames, frames.data()}, out.data(), threads);
   const double fps = double(enc_frames) / (now() - t);
   metric("mgcn_encode_frames_per_s", fps, "frames/s");
-  // The schedule docs/mgcn.md recommends for VOCASET: 8,192 frames x 6 epochs, batch 32.
-  const double train_s = 8192.0 * 6 / batch * step_ms / 1000.0;
+  // The default schedule (MGCNTrainOptions, docs/mgcn.md): max_frames x epochs frames.
+  const MGCNTrainOptions defaults;
+  const double train_s = double(defaults.max_frames) * defaults.epochs / batch * step_ms / 1000.0;
   metric("mgcn_vocaset_train_estimate_s", train_s, "s");
   metric("mgcn_vocaset_encode_estimate_s", 82000.0 / fps, "s");
   metric("mgcn_peak_mib", peak_mib(), "MiB");

@@ -86,8 +86,10 @@ void upsampling(const MatR<double>& Vf, const MatR<double>& Vc, const MatR<int32
       const double d2 = (p - (w[0] * a + w[1] * b + w[2] * c)).squaredNorm();
       if (d2 < best) {
         best = d2;
-        index.row(i) = Fc.row(f);
-        weight.row(i) = w.transpose();
+        for (int k = 0; k < 3; ++k) {  // element-wise: GCC warns on Eigen's masked AVX-512 copy
+          index(i, k) = Fc(f, k);
+          weight(i, k) = w[k];
+        }
       }
     }
   }
