@@ -84,12 +84,14 @@ def per_vertex_error(model, ds: vocaset.VocaSet, split: str, style=0) -> np.ndar
 
 def train_variant(variant: str, seed: int, ds: vocaset.VocaSet, train: dict, val: Optional[dict],
                   epochs: int, threads: int, learning_rate: float, constraint: Optional[str],
-                  progress: Optional[Callable[[dict], None]] = None):
+                  progress: Optional[Callable[[dict], None]] = None, lambda1: Optional[float] = None):
     mc, tc = make_configs(variant, num_vertices=ds.num_vertices, feature_dim=train["features"].shape[2],
                           num_identities=len(ds.train_subjects), feature_type=nat.NATIVE_FEATURE_TYPE,
                           fps=ex.corpus_fps(ds), epochs=epochs, seed=seed, threads=threads)
     if learning_rate:
         tc.learning_rate = learning_rate
+    if lambda1 is not None:
+        tc.lambda1 = lambda1
     if constraint and tc.constraint == nat.Constraint.HSIC:
         tc.constraint = nat.parse_constraint(constraint)
     trainer = nat.Trainer(mc, tc, ds.train_subjects)
@@ -252,10 +254,11 @@ def run(args) -> int:
                          f"val {p['val_loss']:.3e} {p['seconds']:.0f} s")
 
             model, history, secs, cname = train_variant(v, seed, ds, train, val, args.epochs, args.threads,
-                                                        args.learning_rate, args.constraint, progress)
+                                                        args.learning_rate, args.constraint, progress,
+                                                        args.lambda1)
             path = os.path.join(args.out, "models", f"variant_{v}_seed{seed}.safetensors")
             model.save(path)
-            r = {"variant": v, "seed": seed, "constraint": cname, "train_s": secs + geo.get("seconds", 0.0) *
+            r = {"variant": v, "seed": seed, "constraint": cname, "lambda1": args.lambda1, "train_s": secs + geo.get("seconds", 0.0) *
                  (COMPONENTS[v][0] or COMPONENTS[v][1]), "gdpnet_train_s": secs, "history": history, "model": path,
                  "val": ex.evaluate(model, ds, "val", lips=lips, noise=args.noise),
                  "test": ex.evaluate(model, ds, "test", lips=lips, noise=args.noise)}
@@ -306,6 +309,7 @@ def add_parser(sub) -> None:
     a.add_argument("--learning-rate", type=float, default=0.0, help="0 = the paper's 1e-4")
     a.add_argument("--constraint", choices=["hsic", "nhsic", "huber"],
                    help="replace the HSIC of variants b, d, e, f (e.g. nhsic)")
+    a.add_argument("--lambda1", type=float, help="weight of the geometry constraint (default: the paper's 0.1)")
     a.add_argument("--lips", help="FLAME_masks.json: FLAME's lips mask for LVE")
     a.add_argument("--mesh", help="template mesh for the heat map's faces (default: demo head by vertex count)")
     a.add_argument("--no-noise", dest="noise", action="store_false", help="skip the noise column")

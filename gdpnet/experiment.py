@@ -82,6 +82,8 @@ def train_command(args) -> int:
     options = dict(epochs=args.epochs, seed=args.seed, threads=args.threads)
     if args.learning_rate:
         options["learning_rate"] = args.learning_rate
+    if args.lambda1 is not None:
+        options["lambda1"] = args.lambda1
     from .training import make_configs
 
     mc, tc = make_configs(args.variant, num_vertices=ds.num_vertices, feature_dim=train["features"].shape[2],
@@ -242,6 +244,7 @@ def add_parsers(sub) -> None:
     t.add_argument("--constraint", choices=["none", "huber", "hsic", "nhsic"],
                    help="override the variant's geometry constraint")
     t.add_argument("--epochs", type=int, default=50)
+    t.add_argument("--lambda1", type=float, help="weight of the geometry constraint (default: the paper's 0.1)")
     t.add_argument("--seed", type=int, default=0)
     t.add_argument("--threads", type=int, default=0, help="0 = all cores")
     t.add_argument("--learning-rate", type=float, default=0.0, help="0 = the paper's 1e-4")

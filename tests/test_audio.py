@@ -93,3 +93,40 @@ def test_features_cli(tmp_path):
     r = subprocess.run([sys.executable, "-m", "gdpnet", "features", str(tmp_path / "nope.wav"), "--out",
                         str(out)], capture_output=True, text=True, env=env, cwd=ROOT)
     assert r.returncode == 1 and "cannot open" in r.stderr
+
+
+def test_files_from_ffmpeg(tmp_path):
+    """Files written by a real encoder (ffmpeg): 44.1 kHz stereo OGG/FLAC decode to the same
+    16 kHz mono speech."""
+    import shutil
+    import subprocess
+    import wave
+
+    if shutil.which("ffmpeg") is None:
+        pytest.skip("ffmpeg not installed (scripts/setup.sh installs it)")
+    utt = gdpnet.synthesize("Seven silver spoons.", variant="f2")
+    src = tmp_path / "speech.wav"
+    with wave.open(str(src), "wb") as w:
+        w.setnchannels(1)
+        w.setsampwidth(2)
+        w.setframerate(int(utt["sample_rate"]))
+        w.writeframes((np.clip(utt["samples"], -1, 1) * 32767).astype("<i2").tobytes())
+    ref, _ = gdpnet.decode_audio(str(src))
+    for ext in ("ogg", "flac"):
+        out = tmp_path / f"speech.{ext}"
+        subprocess.run(["ffmpeg", "-loglevel", "error", "-y", "-i", str(src), "-ac", "2", "-ar", "44100", str(out)],
+                       check=True)
+        x, rate = gdpnet.decode_audio(str(out))
+        assert rate == 16000 and abs(len(x) - len(ref)) <= 400, (ext, len(x), len(ref))
+        n = min(len(x), len(ref))
+        corr = np.corrcoef(x[:n], ref[:n])[0, 1]
+        assert corr > 0.9, (ext, corr)
+        feats = gdpnet.audio_features(str(out), fps=30)
+        assert feats.shape[0] == round(len(utt["samples"]) / utt["sample_rate"] * 30)
+    mp3 = tmp_path / "speech.mp3"
+    if subprocess.run(["ffmpeg", "-loglevel", "error", "-y", "-i", str(src), str(mp3)]).returncode == 0:
+        try:  # decoded like the others where libsndfile has MP3, else refused by name
+            x, _ = gdpnet.decode_audio(str(mp3))
+            assert np.abs(x).max() > 0.05
+        except ValueError as exc:
+            assert "speech.mp3" in str(exc)
