@@ -20,7 +20,7 @@ TrainConfig quick_config(int epochs) {
   TrainConfig tc;
   tc.epochs = epochs;
   tc.pairs_per_batch = 16;
-  tc.learning_rate = 3e-3f;
+  tc.learning_rate = 1e-3f;
   tc.seed = 7;
   tc.threads = 2;
   return tc;
@@ -33,6 +33,10 @@ TEST_P(VariantTraining, CutsTheLossByALargeFactor) {
   ModelConfig mc = toy_config();
   TrainConfig tc = quick_config(40);
   apply_variant(GetParam(), mc, tc);
+  // The constraint's weight on the toy's scale: the toy's L_r is ~1e-4 and HSIC ~3e-2, so
+  // the paper's lambda1 = 0.1 would let the constraint outweigh the reconstruction 30x
+  // (docs/evaluation.md); here it is comparable to L_r.
+  tc.lambda1 = 1e-3f;
   const auto train = make_toy_data(mc, 8, 120, 1);
   const auto val = make_toy_data(mc, 2, 120, 2);
   Trainer t(mc, tc, {"alice", "bob"});

@@ -20,7 +20,8 @@ def test_version_and_exports():
 
 @pytest.mark.parametrize("variant", list("abcdef"))
 def test_training_cuts_the_loss(data, small_options, variant):
-    mc, tc = small_configs(variant, **small_options)
+    # lambda1 on the toy's scale (L_r ~1e-4, HSIC ~3e-2; see docs/evaluation.md)
+    mc, tc = small_configs(variant, lambda1=1e-3, **small_options)
     t = gdpnet.Trainer(mc, tc, ["alice", "bob"])
     t.initialize(data)
     before = t.evaluate(data)["val_loss"]

@@ -195,6 +195,25 @@ void Trainer::initialize(const TrainData& train, const PcaConfig& pca_cfg, const
   float* w = params_.data() + net_.layout()[ParamLayout::kOutW].offset;  // (3N, K)
   for (int64_t i = 0; i < m; ++i)
     for (int k = 0; k < c.num_coeffs; ++k) w[i * c.num_coeffs + k] = pca.components(k, i);
+  // Start at the data's scale: the output bias is the mean displacement, and row k of the
+  // coefficient layer is rescaled so that c_k starts with about the spread of the data's
+  // k-th PCA coefficient (sigma_k / sqrt(rows - 1)), taking tanh outputs of rms ~0.5.
+  // Without this, Glorot-sized coefficients (std ~0.6 on unit-norm components) put the
+  // first predictions tens of millimetres off, which lr 1e-4 takes many epochs to undo.
+  float* bout = params_.data() + net_.layout()[ParamLayout::kOutB].offset;
+  for (int64_t i = 0; i < m; ++i) bout[i] = pca.mean.size() == m ? pca.mean(i) : 0.f;  // (3N)
+  float* w2 = params_.data() + net_.layout()[ParamLayout::kDec2W].offset;  // (K, hidden)
+  float* b2 = params_.data() + net_.layout()[ParamLayout::kDec2B].offset;
+  const double denom = std::sqrt(double(std::max<int64_t>(train.frames - 1, 1)));
+  for (int k = 0; k < c.num_coeffs; ++k) {
+    double norm = 0;
+    for (int j = 0; j < c.decoder_hidden; ++j) norm += double(w2[k * c.decoder_hidden + j]) * w2[k * c.decoder_hidden + j];
+    norm = std::sqrt(norm);
+    const double want = pca.singular_values(k) / denom;
+    const float scale = norm > 0 ? float(want / (0.5 * norm)) : 0.f;
+    for (int j = 0; j < c.decoder_hidden; ++j) w2[k * c.decoder_hidden + j] *= scale;
+    b2[k] = 0.f;
+  }
   std::fill(adam_m_.begin(), adam_m_.end(), 0.f);
   std::fill(adam_v_.begin(), adam_v_.end(), 0.f);
   epoch_ = 0;
