@@ -109,6 +109,7 @@ TEST(ModelGradCheck, VariantD_HsicDense) { check_model('d', Constraint::None, fa
 TEST(ModelGradCheck, VariantE_HsicAttention) { check_model('e', Constraint::None, false); }
 TEST(ModelGradCheck, VariantF_Gdpnet) { check_model('f', Constraint::None, false); }
 TEST(ModelGradCheck, VariantF_NormalisedHsic) { check_model('f', Constraint::NormalizedHSIC, true); }
+TEST(ModelGradCheck, VariantF_PlainHsic) { check_model('f', Constraint::HSIC, true); }
 TEST(ModelGradCheck, VariantF_Huber) { check_model('f', Constraint::Huber, true); }
 
 TEST(ParamLayout, DenseChannelsAndShapes) {

@@ -155,5 +155,12 @@ TEST(Trainer, PcaInitialisedOutputLayerIsOrthonormal) {
   const CMapR<float> W(m.basis(), M, mc.num_coeffs);
   const MatR<float> gram = W.transpose() * W;
   EXPECT_LT((gram - MatR<float>::Identity(mc.num_coeffs, mc.num_coeffs)).cwiseAbs().maxCoeff(), 1e-4);
-  for (int64_t i = 0; i < M; ++i) EXPECT_EQ(m.bias()[i], 0.f);
+  // The bias starts at the mean displacement of the training frames.
+  Eigen::VectorXd mean = Eigen::VectorXd::Zero(M);
+  const auto v = data.view();
+  for (int64_t f = 0; f < v.frames; ++f)
+    for (int64_t i = 0; i < M; ++i)
+      mean(i) += double(v.vertices[f * M + i]) - v.templates[int64_t(v.template_index[f]) * M + i];
+  mean /= double(v.frames);
+  for (int64_t i = 0; i < M; ++i) EXPECT_NEAR(m.bias()[i], mean(i), 1e-6) << i;
 }

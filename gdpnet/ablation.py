@@ -92,7 +92,7 @@ def train_variant(variant: str, seed: int, ds: vocaset.VocaSet, train: dict, val
         tc.learning_rate = learning_rate
     if lambda1 is not None:
         tc.lambda1 = lambda1
-    if constraint and tc.constraint == nat.Constraint.HSIC:
+    if constraint and tc.constraint in (nat.Constraint.HSIC, nat.Constraint.NORMALIZED_HSIC):
         tc.constraint = nat.parse_constraint(constraint)
     trainer = nat.Trainer(mc, tc, ds.train_subjects)
     t0 = time.perf_counter()
@@ -308,7 +308,7 @@ def add_parser(sub) -> None:
     a.add_argument("--threads", type=int, default=0)
     a.add_argument("--learning-rate", type=float, default=0.0, help="0 = the paper's 1e-4")
     a.add_argument("--constraint", choices=["hsic", "nhsic", "huber"],
-                   help="replace the HSIC of variants b, d, e, f (e.g. nhsic)")
+                   help="replace the normalised HSIC of variants b, d, e, f (e.g. hsic: the plain one)")
     a.add_argument("--lambda1", type=float, help="weight of the geometry constraint (default: the paper's 0.1)")
     a.add_argument("--lips", help="FLAME_masks.json: FLAME's lips mask for LVE")
     a.add_argument("--mesh", help="template mesh for the heat map's faces (default: demo head by vertex count)")

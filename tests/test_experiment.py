@@ -114,7 +114,7 @@ def test_variant_f_trains_with_geometry_latents(tiny, tmp_path):
     assert cli.main(["train", "--data", tiny, "--out", model, "--variant", "f", "--epochs", "1",
                      "--mgcn", mgcn, "--mgcn-epochs", "1", "--report", report]) == 0
     rep = json.load(open(report))
-    assert rep["constraint"] == "HSIC" and rep["geometry"]["frames"] == rep["frames"]
+    assert rep["constraint"] == "NORMALIZED_HSIC" and rep["geometry"]["frames"] == rep["frames"]
     assert os.path.exists(mgcn) and np.isfinite(rep["history"][0]["loss"])
     # the saved MGCN is reused: same latents, so the same model
     again = str(tmp_path / "f2.safetensors")

@@ -66,11 +66,14 @@ void TrainConfig::validate() const {
 void apply_variant(char v, ModelConfig& m, TrainConfig& t) {
   switch (v) {
     case 'a': m.dense = false; m.attention = false; t.constraint = Constraint::None; break;
-    case 'b': m.dense = false; m.attention = false; t.constraint = Constraint::HSIC; break;
+    // HSIC variants use the normalised HSIC: on the synthetic corpus it gave 0.076 mm
+    // validation error after 3 epochs where the plain HSIC gave 0.138 (variant a: 0.113);
+    // see docs/evaluation.md. Constraint::HSIC remains available.
+    case 'b': m.dense = false; m.attention = false; t.constraint = Constraint::NormalizedHSIC; break;
     case 'c': m.dense = false; m.attention = false; t.constraint = Constraint::Huber; break;
-    case 'd': m.dense = true; m.attention = false; t.constraint = Constraint::HSIC; break;
-    case 'e': m.dense = false; m.attention = true; t.constraint = Constraint::HSIC; break;
-    case 'f': m.dense = true; m.attention = true; t.constraint = Constraint::HSIC; break;
+    case 'd': m.dense = true; m.attention = false; t.constraint = Constraint::NormalizedHSIC; break;
+    case 'e': m.dense = false; m.attention = true; t.constraint = Constraint::NormalizedHSIC; break;
+    case 'f': m.dense = true; m.attention = true; t.constraint = Constraint::NormalizedHSIC; break;
     default:
       throw InvalidArgument(std::string("unknown variant '") + v + "' (expected a, b, c, d, e or f)");
   }
