@@ -4,7 +4,7 @@
 #
 #   bash scripts/demo.sh [OUT_DIR]        (default: demo_out/ in the repository)
 #
-# Environment: DEMO_EPOCHS (default 25), DEMO_SUBJECTS (12), DEMO_SENTENCES (20),
+# Environment: DEMO_EPOCHS (default 20), DEMO_SUBJECTS (12), DEMO_SENTENCES (20),
 # DEMO_TEXT (the sentence to animate), DEMO_SKIP_SETUP=1 to skip apt and the build.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -27,9 +27,9 @@ rm -rf "$OUT/corpus"
 $PY -m gdpnet synth --demo-head --out "$OUT/corpus" --subjects "${DEMO_SUBJECTS:-12}" \
   --sentences "${DEMO_SENTENCES:-20}" --seed 0 --no-cross-language
 
-step "training (variant f without the geometry constraint; see README)"
-$PY -m gdpnet train --data "$OUT/corpus" --out "$OUT/model.safetensors" --variant f --constraint none \
-  --epochs "${DEMO_EPOCHS:-25}" --learning-rate 1e-3 --seed 0 --report "$OUT/train.json"
+step "training: variant (f) = dense + attention + geometry constraint (MGCN latents, normalised HSIC)"
+$PY -m gdpnet train --data "$OUT/corpus" --out "$OUT/model.safetensors" --variant f \
+  --epochs "${DEMO_EPOCHS:-20}" --seed 0 --report "$OUT/train.json"
 $PY -m gdpnet eval --model "$OUT/model.safetensors" --data "$OUT/corpus" --split test --baseline
 
 step "a sentence that is not in the corpus"
