@@ -54,18 +54,13 @@ def mean_displacement_baseline(ds: vocaset.VocaSet) -> np.ndarray:
 
 
 def evaluate_baseline(ds: vocaset.VocaSet, split: str, mean_disp: np.ndarray, lips: np.ndarray) -> dict:
-    speakers = {}
+    """The reference: every frame predicted as its speaker's template + ``mean_disp``."""
+    sums: Dict[str, dict] = {}
     for subj, sent in ds.available(split):
         gt = ds.sentence_vertices(subj, sent)
-        pred = np.broadcast_to(ds.templates[subj] + mean_disp, gt.shape)
-        mve, lve = ex._errors(pred, gt, lips)
-        acc = speakers.setdefault(subj, {"mve": 0.0, "lve": 0.0, "frames": 0})
-        acc["mve"] += mve * len(gt)
-        acc["lve"] += lve * len(gt)
-        acc["frames"] += len(gt)
-    out = {s: {"mve_mm": 1e3 * a["mve"] / a["frames"], "lve_mm": float(np.sqrt(1e6 * a["lve"] / a["frames"])),
-               "frames": a["frames"]} for s, a in speakers.items()}
-    return {"speakers": out, "mean": {k: float(np.mean([s[k] for s in out.values()])) for k in ("mve_mm", "lve_mm")}}
+        mve, lve = ex._errors(np.broadcast_to(ds.templates[subj] + mean_disp, gt.shape), gt, lips)
+        ex.accumulate(sums, subj, {"mve": mve, "lve": lve}, len(gt))
+    return ex.summarise(sums)
 
 
 def per_vertex_error(model, ds: vocaset.VocaSet, split: str, style=0) -> np.ndarray:

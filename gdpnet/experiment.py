@@ -155,7 +155,6 @@ def evaluate(model, ds: vocaset.VocaSet, split: str, *, features: str = "native"
     if not pairs:
         raise ValueError(f"{ds.root}: no sentences in split '{split}'")
     sums: Dict[str, dict] = {}
-    keys = ("mve", "lve") + tuple(f"mve_{n}" for n in NOISES if noise)
     for k, (subj, sent) in enumerate(pairs):
         gt = ds.sentence_vertices(subj, sent)
         tmpl = ds.templates[subj]
@@ -180,26 +179,37 @@ def evaluate(model, ds: vocaset.VocaSet, split: str, *, features: str = "native"
                 fx = fn(x, rate)
                 g = min(f, len(fx))
                 row[f"mve_{name}"] = _errors(model.predict(fx[:g], tmpl, style=style), gt[:g], lips)[0]
-        acc = sums.setdefault(subj, {key: 0.0 for key in keys} | {"frames": 0})
-        for key in keys:
-            acc[key] += row[key] * f
-        acc["frames"] += f
+        accumulate(sums, subj, row, f)
         if progress:
             progress(k + 1, len(pairs))
+    return dict(summarise(sums), split=split, style=str(style), lip_vertices=int(len(lips)), sentences=len(pairs))
+
+
+def accumulate(sums: Dict[str, dict], subject: str, row: Dict[str, float], frames: int) -> None:
+    """Adds one sentence's per-frame means (``row``: mve, lve, mve_<noise>) to its
+    speaker's frame-weighted sums."""
+    acc = sums.setdefault(subject, {key: 0.0 for key in row} | {"frames": 0})
+    for key, value in row.items():
+        acc[key] += value * frames
+    acc["frames"] += frames
+
+
+def summarise(sums: Dict[str, dict]) -> dict:
+    """{'speakers': per-speaker figures in mm, 'mean': their mean over speakers}."""
     speakers = {}
     for subj, acc in sums.items():
         n = acc["frames"]
         s = {"frames": n, "mve_mm": 1e3 * acc["mve"] / n, "lve_mm2": 1e6 * acc["lve"] / n}
         s["lve_mm"] = float(np.sqrt(s["lve_mm2"]))
-        if noise:
-            for name in NOISES:
-                s[f"mve_{name}_mm"] = 1e3 * acc[f"mve_{name}"] / n
-            s["noise_mm"] = float(np.mean([s[f"mve_{name}_mm"] for name in NOISES]))
+        noises = [name for name in NOISES if f"mve_{name}" in acc]
+        for name in noises:
+            s[f"mve_{name}_mm"] = 1e3 * acc[f"mve_{name}"] / n
+        if noises:
+            s["noise_mm"] = float(np.mean([s[f"mve_{name}_mm"] for name in noises]))
         speakers[subj] = s
     mean = {key: float(np.mean([s[key] for s in speakers.values()]))
             for key in next(iter(speakers.values())) if key != "frames"}
-    return {"split": split, "speakers": speakers, "mean": mean, "style": str(style),
-            "lip_vertices": int(len(lips)), "sentences": len(pairs)}
+    return {"speakers": speakers, "mean": mean}
 
 
 def eval_command(args) -> int:
