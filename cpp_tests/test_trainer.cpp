@@ -164,3 +164,52 @@ TEST(Trainer, PcaInitialisedOutputLayerIsOrthonormal) {
   mean /= double(v.frames);
   for (int64_t i = 0; i < M; ++i) EXPECT_NEAR(m.bias()[i], mean(i), 1e-6) << i;
 }
+
+// Noise augmentation: a pair takes its windows from features_augmented with the configured
+// probability; p = 0, or augmented windows equal to the clean ones, change nothing.
+TEST(Trainer, AugmentedWindowsAreDrawnWithTheConfiguredProbability) {
+  ModelConfig mc = toy_config();
+  TrainConfig tc = quick_config(2);
+  apply_variant('f', mc, tc);
+  const auto data = make_toy_data(mc, 4, 100, 11);
+  auto run = [&](float p, const float* augmented) {
+    TrainConfig c = tc;
+    c.augment_probability = p;
+    TrainData d = data.view();
+    d.features_augmented = augmented;
+    Trainer t(mc, c, {"x", "y"});
+    t.initialize(d);
+    t.run(d);
+    return std::vector<float>(t.params().begin(), t.params().end());
+  };
+  std::vector<float> noisy = data.features;
+  for (size_t i = 0; i < noisy.size(); ++i) noisy[i] += 0.5f * std::sin(0.37f * float(i));
+  const auto clean = run(0.5f, nullptr);
+  EXPECT_EQ(clean, run(0.f, noisy.data())) << "p = 0 must ignore the augmented windows";
+  EXPECT_EQ(clean, run(1.f, data.features.data())) << "identical windows must give identical weights";
+  const auto half = run(0.5f, noisy.data());
+  EXPECT_NE(clean, half);
+  EXPECT_EQ(half, run(0.5f, noisy.data())) << "augmentation must be deterministic";
+  EXPECT_NE(half, run(1.f, noisy.data()));
+}
+
+TEST(Trainer, AugmentedWindowsAreValidated) {
+  ModelConfig mc = toy_config();
+  TrainConfig tc = quick_config(1);
+  const auto data = make_toy_data(mc, 2, 50, 12);
+  std::vector<float> noisy = data.features;
+  noisy[size_t(mc.window * mc.feature_dim * 23 + 2)] = std::nanf("");
+  TrainData d = data.view();
+  d.features_augmented = noisy.data();
+  Trainer t(mc, tc, {"x", "y"});
+  try {
+    t.initialize(d);
+    ADD_FAILURE() << "NaN in the augmented windows was accepted";
+  } catch (const InvalidArgument& e) {
+    EXPECT_NE(std::string(e.what()).find("augmented features of frame 23"), std::string::npos) << e.what();
+  }
+  tc.augment_probability = 1.5f;
+  EXPECT_THROW(tc.validate(), InvalidArgument);
+  tc.augment_probability = 0.25f;
+  EXPECT_FLOAT_EQ(train_config_from_json(train_config_to_json(tc), "t").augment_probability, 0.25f);
+}

@@ -63,10 +63,11 @@ def evaluate_baseline(ds: vocaset.VocaSet, split: str, mean_disp: np.ndarray, li
     return ex.summarise(sums)
 
 
-def per_vertex_error(model, ds: vocaset.VocaSet, split: str, style=0) -> np.ndarray:
+def per_vertex_error(model, ds: vocaset.VocaSet, split: str, style=ex.MEAN_STYLE) -> np.ndarray:
     """Mean Euclidean error per vertex (mm) over a split's frames."""
     fn = ex.native_features(ex.corpus_fps(ds)) if model.feature_type == nat.NATIVE_FEATURE_TYPE else None
     acc, frames = np.zeros(ds.num_vertices), 0
+    style = ex.style_weights(model, style)
     for subj, sent in ds.available(split):
         gt = ds.sentence_vertices(subj, sent)
         feats = ds.sentence_features(subj, sent, fn)
@@ -79,7 +80,8 @@ def per_vertex_error(model, ds: vocaset.VocaSet, split: str, style=0) -> np.ndar
 
 def train_variant(variant: str, seed: int, ds: vocaset.VocaSet, train: dict, val: Optional[dict],
                   epochs: int, threads: int, learning_rate: float, constraint: Optional[str],
-                  progress: Optional[Callable[[dict], None]] = None, lambda1: Optional[float] = None):
+                  progress: Optional[Callable[[dict], None]] = None, lambda1: Optional[float] = None,
+                  augment: float = 0.0):
     mc, tc = make_configs(variant, num_vertices=ds.num_vertices, feature_dim=train["features"].shape[2],
                           num_identities=len(ds.train_subjects), feature_type=nat.NATIVE_FEATURE_TYPE,
                           fps=ex.corpus_fps(ds), epochs=epochs, seed=seed, threads=threads)
@@ -87,6 +89,7 @@ def train_variant(variant: str, seed: int, ds: vocaset.VocaSet, train: dict, val
         tc.learning_rate = learning_rate
     if lambda1 is not None:
         tc.lambda1 = lambda1
+    tc.augment_probability = augment if "features_augmented" in train else 0.0
     if constraint and tc.constraint in (nat.Constraint.HSIC, nat.Constraint.NORMALIZED_HSIC):
         tc.constraint = nat.parse_constraint(constraint)
     trainer = nat.Trainer(mc, tc, ds.train_subjects)
@@ -225,9 +228,15 @@ def run(args) -> int:
     ds = vocaset.VocaSet(args.data)
     lips = ex.lip_vertices(ds, args.lips)
     t0 = time.perf_counter()
-    train, _ = ex.load_split(ds, "train")
+    train, tinfo = ex.load_split(ds, "train")
     val, _ = ex.load_split(ds, "val")
     _say(f"ablation: data loaded in {time.perf_counter() - t0:.1f} s ({len(train['features'])} training frames)")
+    aug_s = 0.0
+    if args.augment > 0:
+        from types import SimpleNamespace
+
+        aug_s = ex.add_augmentation(ds, train, tinfo, "native", args.augment, SimpleNamespace(), seed=seeds[0])
+        _say(f"ablation: noise augmentation (p = {args.augment}) in {aug_s:.1f} s")
     geo = {}
     if any(COMPONENTS[v][0] or COMPONENTS[v][1] for v in variants):
         t1 = time.perf_counter()
@@ -250,10 +259,10 @@ def run(args) -> int:
 
             model, history, secs, cname = train_variant(v, seed, ds, train, val, args.epochs, args.threads,
                                                         args.learning_rate, args.constraint, progress,
-                                                        args.lambda1)
+                                                        args.lambda1, args.augment)
             path = os.path.join(args.out, "models", f"variant_{v}_seed{seed}.safetensors")
             model.save(path)
-            r = {"variant": v, "seed": seed, "constraint": cname, "lambda1": args.lambda1, "train_s": secs + geo.get("seconds", 0.0) *
+            r = {"variant": v, "seed": seed, "constraint": cname, "lambda1": args.lambda1, "train_s": secs + aug_s + geo.get("seconds", 0.0) *
                  (COMPONENTS[v][0] or COMPONENTS[v][1]), "gdpnet_train_s": secs, "history": history, "model": path,
                  "val": ex.evaluate(model, ds, "val", lips=lips, noise=args.noise),
                  "test": ex.evaluate(model, ds, "test", lips=lips, noise=args.noise)}
@@ -264,7 +273,7 @@ def run(args) -> int:
                  f"test {r['test']['mean']['mve_mm']:.3f} mm in {secs:.0f} s")
             with open(os.path.join(args.out, "runs.json"), "w") as f:
                 json.dump({"runs": runs, "baseline": baseline, "geometry": geo}, f, indent=1)
-    write_tables(args.out, runs, baseline, variants)
+    write_tables(args.out, runs, baseline, "".join(sorted(variants)))
     plot_curves(os.path.join(args.out, "curves.png"), runs)
     last = runs[-1]
     err = per_vertex_error(nat.Model.load(last["model"]), ds, "test")
@@ -308,4 +317,6 @@ def add_parser(sub) -> None:
     a.add_argument("--lips", help="FLAME_masks.json: FLAME's lips mask for LVE")
     a.add_argument("--mesh", help="template mesh for the heat map's faces (default: demo head by vertex count)")
     a.add_argument("--no-noise", dest="noise", action="store_false", help="skip the noise column")
+    a.add_argument("--augment", type=float, default=0.5,
+                   help="noise augmentation probability for every variant (gdpnet.augment; 0 = off)")
     a.set_defaults(func=run)

@@ -204,8 +204,12 @@ Style = Union[None, int, str, dict, Sequence[float], np.ndarray]
 
 def resolve_style(model: Model, style: Style) -> np.ndarray:
     """Style weights (S,) summing to 1 for: None (the first identity), an index, a name,
-    a mix written "name=w, name=w", a dict name -> weight, or S weights."""
+    "mean" (equal weights: the neutral choice for a face none of the identities is; unless
+    an identity has that name), a mix written "name=w, name=w", a dict name -> weight, or
+    S weights."""
     names = list(model.identity_names)
+    if isinstance(style, str) and style.strip() == "mean" and "mean" not in names:
+        style = np.full(len(names), 1.0 / len(names), np.float32)
     if isinstance(style, str) and "=" in style:
         mix = {}
         for part in style.split(","):

@@ -177,7 +177,7 @@ def build_parser() -> argparse.ArgumentParser:
     pr.add_argument("--sentence", help="sentence in a .pkl feature file")
     pr.add_argument("--template", required=True, help="template mesh (PLY/OBJ) in the model's topology")
     pr.add_argument("--out", required=True, help="output .npy path")
-    pr.add_argument("--style", help="identity name or index, or a mix 'name=w,name=w' (default: first)")
+    pr.add_argument("--style", help="identity name or index, 'mean' (equal weights), or a mix 'name=w,name=w' (default: first)")
     pr.add_argument("--fps", type=float, help="output frame rate (default: the model's)")
     pr.set_defaults(func=_cmd_predict)
 

@@ -70,10 +70,37 @@ def lip_vertices(ds: vocaset.VocaSet, lips_path: Optional[str] = None) -> np.nda
     return lips
 
 
+def add_augmentation(ds: vocaset.VocaSet, train: dict, info: dict, features: str, probability: float,
+                     tc, seed: int = 0) -> float:
+    """Adds ``features_augmented`` (gdpnet.augment) to ``train`` and sets the trainer's
+    probability; returns the seconds spent. Off when ``probability`` is 0 or the features
+    are DeepSpeech windows (they cannot be recomputed from degraded audio here)."""
+    if probability <= 0:
+        tc.augment_probability = 0.0
+        return 0.0
+    if features != "native":
+        print("train: noise augmentation needs features computed from audio; off for DeepSpeech windows",
+              file=sys.stderr)
+        tc.augment_probability = 0.0
+        return 0.0
+    from . import augment
+
+    t0 = time.perf_counter()
+
+    def progress(done, total):
+        print(f"\rtrain: noise augmentation {done}/{total} sentences", end="\n" if done == total else "",
+              file=sys.stderr, flush=True)
+
+    train["features_augmented"] = augment.augmented_features(
+        ds, info["sequences"], native_features(corpus_fps(ds)), augment.AugmentConfig(seed=seed), progress)
+    tc.augment_probability = float(probability)
+    return time.perf_counter() - t0
+
+
 def train_command(args) -> int:
     ds = vocaset.VocaSet(args.data)
     t0 = time.perf_counter()
-    train, _ = load_split(ds, "train", args.features, args.cache)
+    train, tinfo = load_split(ds, "train", args.features, args.cache)
     val = None
     if not args.no_validation and ds.split_sentences("val"):
         val, _ = load_split(ds, "val", args.features, args.cache)
@@ -94,9 +121,11 @@ def train_command(args) -> int:
     if args.resume:
         trainer = nat.Trainer.resume(args.resume, args.epochs)
         tc = trainer.train_config
+        aug_s = add_augmentation(ds, train, tinfo, args.features, tc.augment_probability, tc, seed=tc.seed)
     else:
         if args.checkpoint:
             tc.checkpoint_path = args.checkpoint
+        aug_s = add_augmentation(ds, train, tinfo, args.features, args.augment, tc, seed=tc.seed)
         trainer = nat.Trainer(mc, tc, ds.train_subjects)
     geo = {}
     if tc.constraint != nat.Constraint.NONE:
@@ -124,7 +153,9 @@ def train_command(args) -> int:
     model.save(args.out)
     summary = dict(model=args.out, variant=args.variant, constraint=tc.constraint.name, epochs=trainer.epoch,
                    completed=bool(done), frames=int(len(train["features"])), load_s=round(load_s, 2),
-                   train_s=round(train_s, 2), geometry=geo, history=trainer.history)
+                   train_s=round(train_s, 2), augment_s=round(aug_s, 2),
+                   augment_probability=float(tc.augment_probability) if "features_augmented" in train else 0.0,
+                   geometry=geo, history=trainer.history)
     if args.report:
         with open(args.report, "w") as f:
             json.dump(summary, f, indent=1)
@@ -134,12 +165,26 @@ def train_command(args) -> int:
     return 0
 
 
+#: The default conditioning for unseen speakers: the mean of the training identities.
+MEAN_STYLE = "mean"
+
+
+def style_weights(model, style):
+    """``style`` as ``Model.predict`` takes it; ``"mean"`` becomes equal weights over the
+    model's training identities (an unseen speaker matches none of them; on the synthetic
+    corpus's validation speakers the mean style gave 0.056 mm where identity 0 gave 0.070)."""
+    if isinstance(style, str) and style == MEAN_STYLE:
+        n = model.config.num_identities
+        return np.full(n, 1.0 / n, np.float32)
+    return style
+
+
 def _errors(pred: np.ndarray, gt: np.ndarray, lips: np.ndarray) -> tuple[float, float]:
     d = np.linalg.norm(pred - gt, axis=2)  # (F, N) metres
     return float(d.mean()), float((d[:, lips] ** 2).max(1).mean())
 
 
-def evaluate(model, ds: vocaset.VocaSet, split: str, *, features: str = "native", style=0,
+def evaluate(model, ds: vocaset.VocaSet, split: str, *, features: str = "native", style=MEAN_STYLE,
              lips: Optional[np.ndarray] = None, noise: bool = False,
              progress: Optional[Callable[[int, int], None]] = None) -> dict:
     """Per-speaker and mean errors of ``model`` on a split (see the module docstring)."""
@@ -149,6 +194,7 @@ def evaluate(model, ds: vocaset.VocaSet, split: str, *, features: str = "native"
         lips = lip_vertices(ds)
     fps = corpus_fps(ds)
     fn = native_features(fps) if features == "native" else None
+    style_name, style = str(style), style_weights(model, style)
     if noise and features != "native":
         raise ValueError("the noise column needs features computed from audio (--features native)")
     pairs = ds.available(split)
@@ -182,7 +228,7 @@ def evaluate(model, ds: vocaset.VocaSet, split: str, *, features: str = "native"
         accumulate(sums, subj, row, f)
         if progress:
             progress(k + 1, len(pairs))
-    return dict(summarise(sums), split=split, style=str(style), lip_vertices=int(len(lips)), sentences=len(pairs))
+    return dict(summarise(sums), split=split, style=style_name, lip_vertices=int(len(lips)), sentences=len(pairs))
 
 
 def accumulate(sums: Dict[str, dict], subject: str, row: Dict[str, float], frames: int) -> None:
@@ -217,7 +263,7 @@ def eval_command(args) -> int:
     ds = vocaset.VocaSet(args.data)
     features = "native" if model.feature_type == nat.NATIVE_FEATURE_TYPE else "deepspeech"
     lips = lip_vertices(ds, args.lips)
-    style = int(args.style) if args.style is not None and args.style.isdigit() else (args.style or 0)
+    style = int(args.style) if args.style.isdigit() else args.style
 
     def progress(done, total):
         print(f"\reval: {done}/{total} sentences", end="", file=sys.stderr, flush=True)
@@ -267,13 +313,18 @@ def add_parsers(sub) -> None:
     t.add_argument("--mgcn", help="MGCN file: reused when it exists, else the trained one is saved there")
     t.add_argument("--mgcn-epochs", type=int, default=8, help="MGCN training epochs (default 8)")
     t.add_argument("--report", help="write a JSON summary (history, times) here")
+    t.add_argument("--augment", type=float, default=0.5,
+                   help="probability that a training pair sees a noisy copy of its audio (gdpnet.augment; "
+                        "default 0.5, 0 = off)")
     t.set_defaults(func=train_command)
 
     e = sub.add_parser("eval", help="mean vertex error and LVE of a model on a split")
     e.add_argument("--model", required=True)
     e.add_argument("--data", required=True)
     e.add_argument("--split", default="test", choices=["train", "val", "test"])
-    e.add_argument("--style", help="training identity (name or index) to condition on (default 0)")
+    e.add_argument("--style", default=MEAN_STYLE,
+                   help="training identity (name or index) to condition on, or 'mean' (default: the mean "
+                        "of the training identities)")
     e.add_argument("--lips", help="FLAME_masks.json or .pkl: use its 'lips' mask for LVE")
     e.add_argument("--noise", action="store_true", help="add the noise column (Gaussian, natural, outliers)")
     e.add_argument("--baseline", action="store_true",

@@ -204,6 +204,7 @@ def test_styles(native):
     assert np.array_equal(bake.resolve_style(model, "1"), [0, 1])
     np.testing.assert_allclose(bake.resolve_style(model, "alice=1, bob=3"), [0.25, 0.75])
     np.testing.assert_allclose(bake.resolve_style(model, {"alice": 2.0}), [1, 0])
+    np.testing.assert_allclose(bake.resolve_style(model, "mean"), [0.5, 0.5])
     with pytest.raises(bake.BakeError, match="'carol' is not one of the model's identities \\(alice, bob\\)"):
         bake.resolve_style(model, "carol=1")
     with pytest.raises(bake.BakeError, match="identities: alice, bob"):

@@ -68,7 +68,8 @@ def test_metrics_by_hand(tiny):
     num = lve = frames = 0.0
     for subj, sent in ds.available("val"):
         gt = ds.sentence_vertices(subj, sent)
-        p = model.predict(ds.sentence_features(subj, sent, fn), ds.templates[subj])[:len(gt)]
+        p = model.predict(ds.sentence_features(subj, sent, fn), ds.templates[subj],
+                          style=experiment.style_weights(model, "mean"))[:len(gt)]
         d = np.sqrt(((p - gt[:len(p)]) ** 2).sum(2))
         num += d.mean() * len(p)
         lve += (d[:, lips] ** 2).max(1).sum()

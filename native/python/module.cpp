@@ -107,10 +107,10 @@ CArray<float> checked_features(const Model& m, const py::object& f) {
 
 /// Numpy arrays of one data split, kept alive while C++ uses the TrainData view.
 struct PyData {
-  CArray<float> features, vertices, templates, rhat;
+  CArray<float> features, vertices, templates, rhat, augmented;
   CArray<int32_t> template_index, identity;
   CArray<uint8_t> sequence_start;
-  bool has_rhat = false, has_starts = false;  // a default array_t is an empty array, not null
+  bool has_rhat = false, has_starts = false, has_augmented = false;  // a default array_t is an empty array, not null
   TrainData view;
 };
 
@@ -123,7 +123,8 @@ PyData make_data(const ModelConfig& c, const py::dict& d, const char* what) {
   for (auto item : d) {
     const std::string k = py::str(item.first);
     static const std::set<std::string> known{"features", "vertices", "templates", "template_index",
-                                             "identity", "sequence_start", "rhat"};
+                                             "identity", "sequence_start", "rhat",
+                                             "features_augmented"};
     if (!known.count(k)) throw InvalidArgument(std::string(what) + ": unknown key '" + k + "'");
   }
   PyData p;
@@ -153,6 +154,13 @@ PyData make_data(const ModelConfig& c, const py::dict& d, const char* what) {
     p.has_rhat = bool(p.rhat);
     expect_shape(p.rhat, (w + " rhat").c_str(), {F, c.latent});
   }
+  py::object fa = get("features_augmented", false);
+  if (!fa.is_none()) {
+    p.augmented = CArray<float>::ensure(fa);
+    p.has_augmented = bool(p.augmented);
+    if (!p.has_augmented) throw InvalidArgument(w + ": features_augmented must be a float array");
+    expect_shape(p.augmented, (w + " features_augmented").c_str(), {F, c.window, c.feature_dim});
+  }
   p.view.frames = F;
   p.view.features = p.features.data();
   p.view.vertices = p.vertices.data();
@@ -162,6 +170,7 @@ PyData make_data(const ModelConfig& c, const py::dict& d, const char* what) {
   p.view.identity = p.identity.data();
   p.view.sequence_start = p.has_starts ? p.sequence_start.data() : nullptr;
   p.view.rhat = p.has_rhat ? p.rhat.data() : nullptr;
+  p.view.features_augmented = p.has_augmented ? p.augmented.data() : nullptr;
   return p;
 }
 
@@ -251,6 +260,7 @@ PYBIND11_MODULE(_native, m) {
       .def_readwrite("progress_every", &TrainConfig::progress_every)
       .def_readwrite("checkpoint_path", &TrainConfig::checkpoint_path)
       .def_readwrite("checkpoint_every_steps", &TrainConfig::checkpoint_every_steps)
+      .def_readwrite("augment_probability", &TrainConfig::augment_probability)
       .def("validate", &TrainConfig::validate)
       .def("to_json", [](const TrainConfig& c) { return train_config_to_json(c); })
       .def("__repr__", [](const TrainConfig& c) { return "TrainConfig(" + train_config_to_json(c) + ")"; });

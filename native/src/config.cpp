@@ -61,6 +61,8 @@ void TrainConfig::validate() const {
           "train config: Adam betas must be in [0, 1) and eps > 0");
   require(progress_every >= 1, "train config: progress_every must be >= 1");
   require(checkpoint_every_steps >= 0, "train config: checkpoint_every_steps must be >= 0");
+  require(augment_probability >= 0 && augment_probability <= 1,
+          "train config: augment_probability must be in [0, 1]");
 }
 
 void apply_variant(char v, ModelConfig& m, TrainConfig& t) {

@@ -128,6 +128,7 @@ std::string train_config_to_json(const TrainConfig& c) {
   j["progress_every"] = c.progress_every;
   j["checkpoint_path"] = c.checkpoint_path;
   j["checkpoint_every_steps"] = c.checkpoint_every_steps;
+  j["augment_probability"] = c.augment_probability;
   return j.dump();
 }
 
@@ -151,6 +152,7 @@ TrainConfig train_config_from_json(const std::string& text, const std::string& w
   field(j, "progress_every", c.progress_every, what, seen);
   field(j, "checkpoint_path", c.checkpoint_path, what, seen);
   field(j, "checkpoint_every_steps", c.checkpoint_every_steps, what, seen);
+  field(j, "augment_probability", c.augment_probability, what, seen);  // absent in older files
   no_unknown(j, seen, what);
   try {
     c.constraint = parse_constraint(constraint);

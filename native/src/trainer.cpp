@@ -142,6 +142,10 @@ void Trainer::validate_data(const TrainData& d, const char* what, bool need_rhat
   };
   int64_t bad = first_bad(d.frames, [&](int64_t i) { return !finite_row(d.features + i * fw, fw); });
   require(bad < 0, w + ": features of frame " + std::to_string(bad) + " contain NaN or Inf");
+  if (d.features_augmented) {
+    bad = first_bad(d.frames, [&](int64_t i) { return !finite_row(d.features_augmented + i * fw, fw); });
+    require(bad < 0, w + ": augmented features of frame " + std::to_string(bad) + " contain NaN or Inf");
+  }
   bad = first_bad(d.frames, [&](int64_t i) { return !finite_row(d.vertices + i * m, m); });
   require(bad < 0, w + ": vertices of frame " + std::to_string(bad) + " contain NaN or Inf");
   bad = first_bad(d.num_templates, [&](int64_t i) { return !finite_row(d.templates + i * m, m); });
@@ -244,8 +248,8 @@ void Trainer::adam_update() {
     }
 }
 
-void Trainer::gather(const TrainData& d, const std::vector<int64_t>& frame, AVec<float>& feat,
-                     AVec<float>& style, AVec<float>& res, AVec<float>* rhat) const {
+void Trainer::gather(const TrainData& d, const std::vector<int64_t>& frame, const std::vector<uint8_t>& source,
+                     AVec<float>& feat, AVec<float>& style, AVec<float>& res, AVec<float>* rhat) const {
   const ModelConfig& c = net_.config();
   const int B = int(frame.size()), S = c.num_identities, L = c.latent;
   const int64_t m = 3 * int64_t(c.num_vertices), fw = int64_t(c.window) * c.feature_dim;
@@ -256,7 +260,8 @@ void Trainer::gather(const TrainData& d, const std::vector<int64_t>& frame, AVec
 #pragma omp parallel for schedule(dynamic, 4) if (int64_t(B) * m > 65536)
   for (int r = 0; r < B; ++r) {
     const int64_t f = frame[size_t(r)];
-    std::memcpy(feat.data() + r * fw, d.features + f * fw, sizeof(float) * size_t(fw));
+    const float* windows = source[size_t(r)] ? d.features_augmented : d.features;
+    std::memcpy(feat.data() + r * fw, windows + f * fw, sizeof(float) * size_t(fw));
     style[size_t(r) * S + size_t(d.identity[f])] = 1.f;
     const float* y = d.vertices + f * m;
     const float* tp = d.templates + int64_t(d.template_index[f]) * m;
@@ -279,7 +284,17 @@ LossTerms Trainer::step(const TrainData& d, const int64_t* current, int P) {
     frame[size_t(p)] = start ? cur : cur - 1;  // a sequence's first frame pairs with itself
     frame[size_t(P + p)] = cur;
   }
-  gather(d, frame, s.features, s.style, s.residual, need_rhat ? &s.rhat : nullptr);
+  // Noise augmentation: both frames of a pair come from the same rendering of the audio.
+  std::vector<uint8_t> source(static_cast<size_t>(B), 0);
+  if (d.features_augmented && tc_.augment_probability > 0) {
+    const uint64_t step_key = splitmix64(tc_.seed ^ splitmix64(uint64_t(global_step_) ^ 0xa5a5a5a5ull));
+    for (int p = 0; p < P; ++p) {
+      const uint64_t h = splitmix64(step_key ^ uint64_t(current[p]));
+      const bool aug = double(h >> 11) * 0x1.0p-53 < double(tc_.augment_probability);
+      source[size_t(p)] = source[size_t(P + p)] = aug ? 1 : 0;
+    }
+  }
+  gather(d, frame, source, s.features, s.style, s.residual, need_rhat ? &s.rhat : nullptr);
   Batch<float> batch;
   batch.pairs = P;
   batch.features = s.features.data();
@@ -320,7 +335,7 @@ EpochStats Trainer::evaluate(const TrainData& d) const {
       frame[size_t(r)] = start ? cur : cur - 1;
       frame[size_t(p + r)] = cur;
     }
-    gather(d, frame, feat, style, res, nullptr);
+    gather(d, frame, std::vector<uint8_t>(size_t(B), 0), feat, style, res, nullptr);  // clean windows
     act.resize(c, net_.layout(), B);
     net_.forward_coeffs(params_.data(), norm_, B, feat.data(), style.data(), act);
     MapR<float> E(res.data(), B, m);

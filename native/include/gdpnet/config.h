@@ -57,6 +57,9 @@ struct TrainConfig {
   int progress_every = 10;     ///< steps between progress callbacks
   std::string checkpoint_path;  ///< empty = no checkpoints; written atomically after each epoch
   int checkpoint_every_steps = 0;  ///< >0: also checkpoint every this many steps
+  /// Probability that a training pair takes its windows from TrainData::features_augmented
+  /// (when given): seeded by (seed, step, frame), so runs repeat exactly.
+  float augment_probability = 0.5f;
   void validate() const;
 };
 

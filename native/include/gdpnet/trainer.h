@@ -25,6 +25,9 @@ struct TrainData {
   const int32_t* identity = nullptr;      ///< (F) one-hot conditioning index, in [0, S)
   const uint8_t* sequence_start = nullptr;  ///< (F) 1 where a sequence begins (frame 0 always)
   const float* rhat = nullptr;            ///< (F, latent) geometry latents, or null
+  /// (F, W, D) the same windows computed from degraded audio (noise augmentation), or
+  /// null. Training draws each pair from here with TrainConfig::augment_probability.
+  const float* features_augmented = nullptr;
 };
 
 /// Reported to the progress callback every TrainConfig::progress_every steps and at
@@ -94,8 +97,9 @@ class Trainer {
   void validate_data(const TrainData& d, const char* what, bool need_rhat) const;
   /// Copies the rows of `frames` (2P) into batch buffers: features, one-hot style,
   /// template - y residual, and r_hat when `rhat` is not null.
-  void gather(const TrainData& d, const std::vector<int64_t>& frames, AVec<float>& features,
-              AVec<float>& style, AVec<float>& residual, AVec<float>* rhat) const;
+  /// `source` (2P): 1 where the row is taken from features_augmented.
+  void gather(const TrainData& d, const std::vector<int64_t>& frames, const std::vector<uint8_t>& source,
+              AVec<float>& features, AVec<float>& style, AVec<float>& residual, AVec<float>* rhat) const;
   void adam_update();
   struct Scratch;
   Network<float> net_;

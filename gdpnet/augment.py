@@ -1,0 +1,124 @@
+"""Noise augmentation of the training audio.
+
+Real recordings carry noise, other voices and clicks; the synthetic corpus is clean. For
+every training sentence this module renders one degraded copy of its audio and computes
+its feature windows; the trainer then takes each training pair from the clean or the
+degraded windows (``TrainConfig.augment_probability``, default 0.5), so an epoch keeps its
+length and its cost.
+
+A sentence's degradation is drawn from a generator seeded by (seed, sentence number):
+
+- ``white``: Gaussian white noise, SNR uniform in ``snr_db``;
+- ``pink``: 1/f noise, same SNR range;
+- ``babble``: another *training* speaker's sentence, looped to length, same SNR range;
+- ``impulses``: clicks, ``impulses_per_s`` per second at ``impulse_amplitude`` of full scale.
+
+and then its native log-mel windows are warped along the frequency axis by a factor
+drawn from ``warp`` (vocal tract length perturbation, Jaitly and Hinton 2013): formants
+move as they would for a shorter or longer vocal tract, which stands in for voices the
+corpus does not have. Off by default (``warp=(1, 1)``): on the validation speakers
+(0.88, 1.12) gave 0.062 mm clean and 0.075 mm noisy after 10 epochs of (f), against 0.060
+and 0.074 without it.
+
+Only training audio is used (the babble comes from other training speakers), so nothing
+of the validation or test speakers is seen. The evaluation's noise column (gdpnet.experiment)
+uses its own fixed degradations at 10 dB on the evaluated split.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable, Optional, Sequence, Tuple
+
+import numpy as np
+
+from . import _native as nat
+
+KINDS = ("white", "pink", "babble", "impulses")
+
+
+@dataclass
+class AugmentConfig:
+    snr_db: Tuple[float, float] = (0.0, 20.0)
+    impulses_per_s: Tuple[float, float] = (2.0, 16.0)
+    impulse_amplitude: Tuple[float, float] = (0.3, 1.0)
+    kinds: Sequence[str] = KINDS
+    warp: Tuple[float, float] = (1.0, 1.0)  # off: (0.88, 1.12) did not help (docs/evaluation.md)
+    seed: int = 0
+
+
+def _mel(f):
+    return 2595.0 * np.log10(1.0 + np.asarray(f, np.float64) / 700.0)
+
+
+def warp_bands(windows: np.ndarray, alpha: float, fmin: float = 80.0, fmax: float = 7600.0) -> np.ndarray:
+    """(F, W, B) log-mel windows with the spectrum warped by ``alpha``: band b takes the
+    value the unwarped features have at frequency f_b / alpha (f_b = the band's centre in
+    gdpnet-logmel40-v1's filterbank), linearly interpolated between bands, edges held."""
+    bands = windows.shape[-1]
+    points = np.linspace(_mel(fmin), _mel(fmax), bands + 2)
+    centre_hz = 700.0 * (10.0 ** (points[1:-1] / 2595.0) - 1.0)
+    src = np.interp(_mel(centre_hz / alpha), points[1:-1], np.arange(bands, dtype=np.float64))
+    lo = np.floor(src).astype(np.int64)
+    hi = np.minimum(lo + 1, bands - 1)
+    t = (src - lo).astype(np.float32)
+    return (windows[..., lo] * (1.0 - t) + windows[..., hi] * t).astype(np.float32)
+
+
+def degrade(samples: np.ndarray, rate: int, kind: str, rng: np.random.Generator,
+            other: Optional[np.ndarray] = None, config: AugmentConfig = AugmentConfig()) -> np.ndarray:
+    """One degraded copy of ``samples`` (same length). ``other`` is the babble source."""
+    x = np.asarray(samples, np.float32)
+    seed = int(rng.integers(0, 2**63 - 1))
+    snr = float(rng.uniform(*config.snr_db))
+    if kind == "white":
+        return nat.add_white_noise(x, snr, seed=seed)
+    if kind == "pink":
+        return nat.mix_noise(x, nat.coloured_noise(len(x), 1.0, seed=seed), snr)
+    if kind == "babble":
+        if other is None or len(other) == 0:
+            raise ValueError("babble needs another sentence's samples")
+        return nat.mix_noise(x, np.resize(np.asarray(other, np.float32), len(x)), snr)
+    if kind == "impulses":
+        return nat.add_impulses(x, int(rate), float(rng.uniform(*config.impulses_per_s)),
+                                float(rng.uniform(*config.impulse_amplitude)), seed=seed)
+    raise ValueError(f"unknown degradation '{kind}' (expected one of {', '.join(KINDS)})")
+
+
+def augmented_features(ds, sequences: Sequence[tuple], features_fn: Callable[[np.ndarray, int], np.ndarray],
+                       config: AugmentConfig = AugmentConfig(),
+                       progress: Optional[Callable[[int, int], None]] = None) -> np.ndarray:
+    """(F, W, D) windows of degraded audio aligned with a split built by
+    ``VocaSet.build_split(..., return_info=True)``: ``sequences`` is its info['sequences']
+    ((subject, sentence, start, frames) in row order)."""
+    for k in config.kinds:
+        if k not in KINDS:
+            raise ValueError(f"unknown degradation '{k}' (expected one of {', '.join(KINDS)})")
+    if not sequences:
+        raise ValueError("no sequences to augment")
+    total = max(s0 + n for _, _, s0, n in sequences)
+    out: Optional[np.ndarray] = None
+    for k, (subj, sent, s0, n) in enumerate(sequences):
+        rng = np.random.default_rng([config.seed, k])
+        entry = ds.raw_audio[subj][sent]
+        samples, rate = np.asarray(entry["audio"], np.float32), int(entry["sample_rate"])
+        kind = config.kinds[int(rng.integers(len(config.kinds)))]
+        other = None
+        if kind == "babble":
+            others = [i for i, s in enumerate(sequences) if s[0] != subj] or \
+                     [i for i in range(len(sequences)) if i != k] or [k]
+            o = sequences[others[int(rng.integers(len(others)))]]
+            other = np.asarray(ds.raw_audio[o[0]][o[1]]["audio"], np.float32)
+            if o[0] == subj and o[1] == sent:
+                other = other[::-1].copy()  # a one-sentence split: its reversal is the babble
+        windows = features_fn(degrade(samples, rate, kind, rng, other, config), rate)
+        alpha = float(rng.uniform(*config.warp))
+        if alpha != 1.0:
+            windows = warp_bands(windows, alpha)
+        if len(windows) < n:
+            raise ValueError(f"{subj}/{sent}: degraded audio gave {len(windows)} windows, expected {n}")
+        if out is None:
+            out = np.empty((total,) + windows.shape[1:], np.float32)
+        out[s0:s0 + n] = windows[:n]
+        if progress:
+            progress(k + 1, len(sequences))
+    return out
