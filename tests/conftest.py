@@ -84,3 +84,14 @@ def trained(data, small_options):
 def shared_dir():
     """The team's shared folder beside the repository (FLAME data lives under data/flame)."""
     return os.environ.get("GDPNET_SHARED_DIR", os.path.join(os.path.dirname(ROOT), "shared"))
+
+
+def synth_corpus(tmp_path_factory, name, **options):
+    """A small demo-head corpus from gdpnet.synth (no cross-language set) in a temp folder."""
+    import gdpnet
+    from gdpnet import synth
+
+    head = gdpnet.demo_head()
+    out = str(tmp_path_factory.mktemp(name))
+    synth.generate(head["vertices"], head["mouth_loop"], out, cross_language=False, faces=head["faces"], **options)
+    return out

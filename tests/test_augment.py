@@ -5,16 +5,13 @@ import numpy as np
 import pytest
 
 import gdpnet
-from gdpnet import augment, cli, experiment, synth, vocaset
+from conftest import synth_corpus
+from gdpnet import augment, cli, experiment, vocaset
 
 
 @pytest.fixture(scope="module")
 def corpus(tmp_path_factory):
-    head = gdpnet.demo_head()
-    out = str(tmp_path_factory.mktemp("aug"))
-    synth.generate(head["vertices"], head["mouth_loop"], out, subjects=4, sentences=2, seed=3,
-                   cross_language=False, faces=head["faces"])
-    return out
+    return synth_corpus(tmp_path_factory, "aug", subjects=4, sentences=2, seed=3)
 
 
 def _snr_db(clean, noisy):

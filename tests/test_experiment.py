@@ -7,16 +7,13 @@ import numpy as np
 import pytest
 
 import gdpnet
-from gdpnet import cli, experiment, synth, vocaset
+from conftest import synth_corpus
+from gdpnet import cli, experiment, vocaset
 
 
 @pytest.fixture(scope="module")
 def tiny(tmp_path_factory):
-    head = gdpnet.demo_head()
-    out = str(tmp_path_factory.mktemp("tiny"))
-    synth.generate(head["vertices"], head["mouth_loop"], out, subjects=3, sentences=2, seed=1,
-                   cross_language=False, faces=head["faces"])
-    return out
+    return synth_corpus(tmp_path_factory, "tiny", subjects=3, sentences=2, seed=1)
 
 
 def test_train_then_eval(tiny, tmp_path, capsys):
