@@ -157,7 +157,7 @@ def write_tables(out_dir: str, runs: List[dict], baseline: dict, variants: str) 
         lines.append(f"| ({v}) | " + " | ".join(_fmt(cells[h]) for h in head[1:]) + " |")
     with open(os.path.join(out_dir, "table2.md"), "w") as f:
         f.write("# Table 2: per-speaker error (mm)\n\n" + "\n".join(lines) + "\n\nNoise column: mean of the "
-                "errors with Gaussian noise (10 dB SNR), natural noise (another sentence, 10 dB) and "
+                "errors with Gaussian noise (10 dB SNR), natural noise (another speaker's sentence, 10 dB) and "
                 "impulse outliers (8/s at 0.8).\n")
     with open(os.path.join(out_dir, "table2.json"), "w") as f:
         json.dump({"rows": t2}, f, indent=1)
@@ -219,6 +219,8 @@ def plot_heatmap(path: str, vertices: np.ndarray, faces: np.ndarray, error_mm: n
 
 
 def run(args) -> int:
+    if args.evaluate_only:
+        return reevaluate(args)
     variants = "".join(dict.fromkeys(args.variants))
     for v in variants:
         if v not in COMPONENTS:
@@ -247,8 +249,7 @@ def run(args) -> int:
         _say(f"ablation: geometry latents in {geo['seconds']:.1f} s")
     mean_disp = mean_displacement_baseline(ds)
     baseline = {split: evaluate_baseline(ds, split, mean_disp, lips) for split in ("val", "test")}
-    cross_dir = os.path.join(args.data, "cross_language")
-    cross = vocaset.VocaSet(cross_dir) if os.path.isdir(cross_dir) else None
+    cross = _cross_set(args)
     runs = []
     for v in variants:
         for seed in seeds:
@@ -262,20 +263,59 @@ def run(args) -> int:
                                                         args.lambda1, args.augment)
             path = os.path.join(args.out, "models", f"variant_{v}_seed{seed}.safetensors")
             model.save(path)
-            r = {"variant": v, "seed": seed, "constraint": cname, "lambda1": args.lambda1, "train_s": secs + aug_s + geo.get("seconds", 0.0) *
-                 (COMPONENTS[v][0] or COMPONENTS[v][1]), "gdpnet_train_s": secs, "history": history, "model": path,
-                 "val": ex.evaluate(model, ds, "val", lips=lips, noise=args.noise),
-                 "test": ex.evaluate(model, ds, "test", lips=lips, noise=args.noise)}
-            if cross is not None:
-                r["cross"] = ex.evaluate(model, cross, "test", lips=lips)
+            geo_s = geo.get("seconds", 0.0) if (COMPONENTS[v][0] or COMPONENTS[v][1]) else 0.0
+            r = {"variant": v, "seed": seed, "constraint": cname, "lambda1": args.lambda1,
+                 "train_s": secs + aug_s + geo_s, "gdpnet_train_s": secs, "history": history, "model": path}
+            r.update(_evaluate_run(model, ds, cross, lips, args.noise))
             runs.append(r)
             _say(f"ablation ({v}) seed {seed}: val {r['val']['mean']['mve_mm']:.3f} mm, "
                  f"test {r['test']['mean']['mve_mm']:.3f} mm in {secs:.0f} s")
             with open(os.path.join(args.out, "runs.json"), "w") as f:
                 json.dump({"runs": runs, "baseline": baseline, "geometry": geo}, f, indent=1)
-    write_tables(args.out, runs, baseline, "".join(sorted(variants)))
+    return _report(args, ds, runs, baseline)
+
+
+def _evaluate_run(model, ds: vocaset.VocaSet, cross: Optional[vocaset.VocaSet], lips: np.ndarray,
+                  noise: bool) -> dict:
+    r = {"val": ex.evaluate(model, ds, "val", lips=lips, noise=noise),
+         "test": ex.evaluate(model, ds, "test", lips=lips, noise=noise)}
+    if cross is not None:
+        r["cross"] = ex.evaluate(model, cross, "test", lips=lips)
+    return r
+
+
+def _cross_set(args) -> Optional[vocaset.VocaSet]:
+    cross_dir = os.path.join(args.data, "cross_language")
+    return vocaset.VocaSet(cross_dir) if os.path.isdir(cross_dir) else None
+
+
+def reevaluate(args) -> int:
+    """--evaluate-only: evaluates the models of an existing report again (after a change of
+    the metrics) and rewrites its tables and figures; training histories and times are kept."""
+    path = os.path.join(args.out, "runs.json")
+    if not os.path.isfile(path):
+        raise ValueError(f"{path}: no ablation report to evaluate again")
+    with open(path) as f:
+        saved = json.load(f)
+    ds = vocaset.VocaSet(args.data)
+    lips = ex.lip_vertices(ds, args.lips)
+    cross = _cross_set(args)
+    mean_disp = mean_displacement_baseline(ds)
+    saved["baseline"] = {split: evaluate_baseline(ds, split, mean_disp, lips) for split in ("val", "test")}
+    for r in saved["runs"]:
+        r.update(_evaluate_run(nat.Model.load(r["model"]), ds, cross, lips, args.noise))
+        _say(f"ablation ({r['variant']}) seed {r['seed']}: val {r['val']['mean']['mve_mm']:.3f} mm, "
+             f"test {r['test']['mean']['mve_mm']:.3f} mm")
+    with open(path, "w") as f:
+        json.dump(saved, f, indent=1)
+    return _report(args, ds, saved["runs"], saved["baseline"])
+
+
+def _report(args, ds: vocaset.VocaSet, runs: List[dict], baseline: dict) -> int:
+    variants = "".join(sorted({r["variant"] for r in runs}))
+    write_tables(args.out, runs, baseline, variants)
     plot_curves(os.path.join(args.out, "curves.png"), runs)
-    last = runs[-1]
+    last = [r for r in runs if r["variant"] == variants[-1]][-1]  # the fullest variant, (f) when run
     err = per_vertex_error(nat.Model.load(last["model"]), ds, "test")
     tmpl = next(iter(ds.templates.values()))
     faces = _faces_for(ds, args)
@@ -317,6 +357,8 @@ def add_parser(sub) -> None:
     a.add_argument("--lips", help="FLAME_masks.json: FLAME's lips mask for LVE")
     a.add_argument("--mesh", help="template mesh for the heat map's faces (default: demo head by vertex count)")
     a.add_argument("--no-noise", dest="noise", action="store_false", help="skip the noise column")
+    a.add_argument("--evaluate-only", action="store_true",
+                   help="evaluate the models of an existing report in --out again and rewrite its tables")
     a.add_argument("--augment", type=float, default=0.5,
                    help="noise augmentation probability for every variant (gdpnet.augment; 0 = off)")
     a.set_defaults(func=run)

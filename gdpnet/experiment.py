@@ -14,7 +14,7 @@ distance, averaged over frames (mm^2, and its square root in mm). Lip vertices: 
 
 Noise column (``--noise``): the error with features computed from degraded audio, averaged
 over three degradations of every sentence: Gaussian white noise at 10 dB SNR, natural noise
-(another sentence's speech of the same split, looped, at 10 dB SNR) and impulse outliers
+(another speaker's sentence of the same split, looped, at 10 dB SNR) and impulse outliers
 (8 per second at 0.8 of full scale). Seeds are fixed, so evaluations repeat exactly.
 """
 from __future__ import annotations
@@ -212,7 +212,7 @@ def evaluate(model, ds: vocaset.VocaSet, split: str, *, features: str = "native"
         if noise:
             audio = np.asarray(ds.raw_audio[subj][sent]["audio"], np.float32)
             rate = int(ds.raw_audio[subj][sent]["sample_rate"])
-            other_subj, other_sent = pairs[(k + 1) % len(pairs)]
+            other_subj, other_sent = natural_noise_source(pairs, k)
             other = np.asarray(ds.raw_audio[other_subj][other_sent]["audio"], np.float32)
             if len(pairs) == 1:
                 other = other[::-1].copy()  # a single sentence: its reversal is the babble
@@ -229,6 +229,17 @@ def evaluate(model, ds: vocaset.VocaSet, split: str, *, features: str = "native"
         if progress:
             progress(k + 1, len(pairs))
     return dict(summarise(sums), split=split, style=style_name, lip_vertices=int(len(lips)), sentences=len(pairs))
+
+
+def natural_noise_source(pairs: Sequence[tuple], k: int) -> tuple:
+    """The sentence whose speech is the natural noise of sentence ``k``: the next one in
+    the split read by another speaker, else the next one (a one-speaker split)."""
+    subject = pairs[k][0]
+    for step in range(1, len(pairs)):
+        cand = pairs[(k + step) % len(pairs)]
+        if cand[0] != subject:
+            return cand
+    return pairs[(k + 1) % len(pairs)]
 
 
 def accumulate(sums: Dict[str, dict], subject: str, row: Dict[str, float], frames: int) -> None:

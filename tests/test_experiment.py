@@ -121,3 +121,28 @@ def test_variant_f_trains_with_geometry_latents(tiny, tmp_path):
     assert json.load(open(report))["geometry"]["mgcn"].startswith("loaded")
     a, b = gdpnet.Model.load(model).parameters(), gdpnet.Model.load(again).parameters()
     assert all(np.array_equal(a[k], b[k]) for k in a)
+
+
+def test_natural_noise_comes_from_another_speaker():
+    pairs = [("s1", "a"), ("s1", "b"), ("s2", "c"), ("s2", "d")]
+    assert [experiment.natural_noise_source(pairs, k) for k in range(4)] == \
+        [("s2", "c"), ("s2", "c"), ("s1", "a"), ("s1", "a")]
+    assert experiment.natural_noise_source([("s1", "a"), ("s1", "b")], 1) == ("s1", "a")
+
+
+def test_ablation_report_and_evaluate_only(tiny, tmp_path, capsys):
+    out = str(tmp_path / "report")
+    assert cli.main(["ablation", "--data", tiny, "--out", out, "--variants", "a", "--epochs", "1",
+                     "--no-noise", "--augment", "0"]) == 0
+    for name in ("table1.md", "table1.json", "table2.md", "table2.json", "curves.png", "heatmap.png",
+                 "runs.json", "models/variant_a_seed0.safetensors"):
+        assert os.path.getsize(os.path.join(out, name)) > 0, name
+    runs = json.load(open(os.path.join(out, "runs.json")))["runs"]
+    assert [r["variant"] for r in runs] == ["a"] and runs[0]["val"]["style"] == "mean"
+    before = open(os.path.join(out, "table2.md")).read()
+    os.remove(os.path.join(out, "table2.md"))
+    assert cli.main(["ablation", "--data", tiny, "--out", out, "--evaluate-only", "--no-noise"]) == 0
+    assert open(os.path.join(out, "table2.md")).read() == before
+    capsys.readouterr()
+    assert cli.main(["ablation", "--data", tiny, "--out", str(tmp_path / "none"), "--evaluate-only"]) != 0
+    assert "no ablation report" in capsys.readouterr().err
