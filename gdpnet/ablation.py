@@ -67,7 +67,7 @@ def per_vertex_error(model, ds: vocaset.VocaSet, split: str, style=ex.MEAN_STYLE
     """Mean Euclidean error per vertex (mm) over a split's frames."""
     fn = ex.native_features(ex.corpus_fps(ds)) if model.feature_type == nat.NATIVE_FEATURE_TYPE else None
     acc, frames = np.zeros(ds.num_vertices), 0
-    style = ex.style_weights(model, style)
+    style = ex.resolve_style(model, style)
     for subj, sent in ds.available(split):
         gt = ds.sentence_vertices(subj, sent)
         feats = ds.sentence_features(subj, sent, fn)
@@ -235,9 +235,7 @@ def run(args) -> int:
     _say(f"ablation: data loaded in {time.perf_counter() - t0:.1f} s ({len(train['features'])} training frames)")
     aug_s = 0.0
     if args.augment > 0:
-        from types import SimpleNamespace
-
-        aug_s = ex.add_augmentation(ds, train, tinfo, "native", args.augment, SimpleNamespace(), seed=seeds[0])
+        aug_s = ex.add_augmentation(ds, train, tinfo, "native", args.augment, seed=seeds[0])
         _say(f"ablation: noise augmentation (p = {args.augment}) in {aug_s:.1f} s")
     geo = {}
     if any(COMPONENTS[v][0] or COMPONENTS[v][1] for v in variants):

@@ -201,6 +201,9 @@ def check_template(model: Model, template) -> np.ndarray:
 
 Style = Union[None, int, str, dict, Sequence[float], np.ndarray]
 
+#: Equal weights over a model's identities: the neutral style for a face none of them is.
+MEAN_STYLE = "mean"
+
 
 def resolve_style(model: Model, style: Style) -> np.ndarray:
     """Style weights (S,) summing to 1 for: None (the first identity), an index, a name,
@@ -208,7 +211,7 @@ def resolve_style(model: Model, style: Style) -> np.ndarray:
     an identity has that name), a mix written "name=w, name=w", a dict name -> weight, or
     S weights."""
     names = list(model.identity_names)
-    if isinstance(style, str) and style.strip() == "mean" and "mean" not in names:
+    if isinstance(style, str) and style.strip() == MEAN_STYLE and MEAN_STYLE not in names:
         style = np.full(len(names), 1.0 / len(names), np.float32)
     if isinstance(style, str) and "=" in style:
         mix = {}

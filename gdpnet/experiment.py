@@ -29,6 +29,7 @@ import numpy as np
 
 from . import _native as nat
 from . import vocaset
+from .bake import MEAN_STYLE, resolve_style
 
 #: Degradations of the noise column, in order.
 NOISES = ("gaussian", "natural", "outliers")
@@ -71,17 +72,15 @@ def lip_vertices(ds: vocaset.VocaSet, lips_path: Optional[str] = None) -> np.nda
 
 
 def add_augmentation(ds: vocaset.VocaSet, train: dict, info: dict, features: str, probability: float,
-                     tc, seed: int = 0) -> float:
-    """Adds ``features_augmented`` (gdpnet.augment) to ``train`` and sets the trainer's
-    probability; returns the seconds spent. Off when ``probability`` is 0 or the features
-    are DeepSpeech windows (they cannot be recomputed from degraded audio here)."""
+                     seed: int = 0) -> float:
+    """Adds ``features_augmented`` (gdpnet.augment) to ``train``; returns the seconds spent.
+    Off when ``probability`` is 0 or the features are DeepSpeech windows (they cannot be
+    recomputed from degraded audio here). The caller sets the trainer's probability."""
     if probability <= 0:
-        tc.augment_probability = 0.0
         return 0.0
     if features != "native":
         print("train: noise augmentation needs features computed from audio; off for DeepSpeech windows",
               file=sys.stderr)
-        tc.augment_probability = 0.0
         return 0.0
     from . import augment
 
@@ -93,7 +92,6 @@ def add_augmentation(ds: vocaset.VocaSet, train: dict, info: dict, features: str
 
     train["features_augmented"] = augment.augmented_features(
         ds, info["sequences"], native_features(corpus_fps(ds)), augment.AugmentConfig(seed=seed), progress)
-    tc.augment_probability = float(probability)
     return time.perf_counter() - t0
 
 
@@ -121,11 +119,12 @@ def train_command(args) -> int:
     if args.resume:
         trainer = nat.Trainer.resume(args.resume, args.epochs)
         tc = trainer.train_config
-        aug_s = add_augmentation(ds, train, tinfo, args.features, tc.augment_probability, tc, seed=tc.seed)
+        aug_s = add_augmentation(ds, train, tinfo, args.features, tc.augment_probability, seed=tc.seed)
     else:
         if args.checkpoint:
             tc.checkpoint_path = args.checkpoint
-        aug_s = add_augmentation(ds, train, tinfo, args.features, args.augment, tc, seed=tc.seed)
+        aug_s = add_augmentation(ds, train, tinfo, args.features, args.augment, seed=tc.seed)
+        tc.augment_probability = float(args.augment) if "features_augmented" in train else 0.0
         trainer = nat.Trainer(mc, tc, ds.train_subjects)
     geo = {}
     if tc.constraint != nat.Constraint.NONE:
@@ -165,20 +164,6 @@ def train_command(args) -> int:
     return 0
 
 
-#: The default conditioning for unseen speakers: the mean of the training identities.
-MEAN_STYLE = "mean"
-
-
-def style_weights(model, style):
-    """``style`` as ``Model.predict`` takes it; ``"mean"`` becomes equal weights over the
-    model's training identities (an unseen speaker matches none of them; on the synthetic
-    corpus's validation speakers the mean style gave 0.056 mm where identity 0 gave 0.070)."""
-    if isinstance(style, str) and style == MEAN_STYLE:
-        n = model.config.num_identities
-        return np.full(n, 1.0 / n, np.float32)
-    return style
-
-
 def _errors(pred: np.ndarray, gt: np.ndarray, lips: np.ndarray) -> tuple[float, float]:
     d = np.linalg.norm(pred - gt, axis=2)  # (F, N) metres
     return float(d.mean()), float((d[:, lips] ** 2).max(1).mean())
@@ -187,14 +172,17 @@ def _errors(pred: np.ndarray, gt: np.ndarray, lips: np.ndarray) -> tuple[float, 
 def evaluate(model, ds: vocaset.VocaSet, split: str, *, features: str = "native", style=MEAN_STYLE,
              lips: Optional[np.ndarray] = None, noise: bool = False,
              progress: Optional[Callable[[int, int], None]] = None) -> dict:
-    """Per-speaker and mean errors of ``model`` on a split (see the module docstring)."""
+    """Per-speaker and mean errors of ``model`` on a split (see the module docstring).
+    ``style``: as gdpnet.bake.resolve_style takes it; the default, the mean of the training
+    identities, because an unseen speaker matches none of them (on the synthetic corpus's
+    validation speakers it gave 0.056 mm where identity 0 gave 0.070)."""
     if model.num_vertices != ds.num_vertices:
         raise ValueError(f"the model has {model.num_vertices} vertices, the data {ds.num_vertices}")
     if lips is None:
         lips = lip_vertices(ds)
     fps = corpus_fps(ds)
     fn = native_features(fps) if features == "native" else None
-    style_name, style = str(style), style_weights(model, style)
+    style_name, style = str(style), resolve_style(model, style)
     if noise and features != "native":
         raise ValueError("the noise column needs features computed from audio (--features native)")
     pairs = ds.available(split)

@@ -75,7 +75,7 @@ def test_unseen_speakers_use_the_mean_style(corpus, tmp_path):
     model = gdpnet.Model.load(out)
     ds = vocaset.VocaSet(corpus)
     assert len(ds.train_subjects) == 2
-    np.testing.assert_allclose(experiment.style_weights(model, "mean"), [0.5, 0.5])
+    np.testing.assert_allclose(experiment.resolve_style(model, "mean"), [0.5, 0.5])
     mean = experiment.evaluate(model, ds, "val")
     assert mean["style"] == "mean"
     explicit = experiment.evaluate(model, ds, "val", style=np.array([0.5, 0.5], np.float32))

@@ -66,7 +66,7 @@ def test_metrics_by_hand(tiny):
     for subj, sent in ds.available("val"):
         gt = ds.sentence_vertices(subj, sent)
         p = model.predict(ds.sentence_features(subj, sent, fn), ds.templates[subj],
-                          style=experiment.style_weights(model, "mean"))[:len(gt)]
+                          style=experiment.resolve_style(model, "mean"))[:len(gt)]
         d = np.sqrt(((p - gt[:len(p)]) ** 2).sum(2))
         num += d.mean() * len(p)
         lve += (d[:, lips] ** 2).max(1).sum()
