@@ -1,7 +1,10 @@
 // Training: loss reduction for every variant, determinism, resume, checkpoints, bad data.
 #include "gdpnet/trainer.h"
 
+#include "gdpnet/safetensors.h"
 #include "toy_data.h"
+
+#include <nlohmann/json.hpp>
 
 #include <gtest/gtest.h>
 
@@ -24,6 +27,16 @@ TrainConfig quick_config(int epochs) {
   tc.seed = 7;
   tc.threads = 2;
   return tc;
+}
+
+/// A freshly initialised toy trainer (data drawn with `seed`), checkpointed to `path`.
+std::unique_ptr<Trainer> checkpointed_toy(uint64_t seed, const std::string& path) {
+  const ModelConfig mc = toy_config();
+  const auto data = make_toy_data(mc, 2, 60, seed);
+  auto t = std::make_unique<Trainer>(mc, quick_config(1), std::vector<std::string>{"x", "y"});
+  t->initialize(data.view());
+  t->save_checkpoint(path);
+  return t;
 }
 }  // namespace
 
@@ -104,13 +117,8 @@ TEST(Trainer, ResumeEqualsUninterruptedRun) {
 }
 
 TEST(Trainer, CorruptCheckpointIsRefused) {
-  ModelConfig mc = toy_config();
-  TrainConfig tc = quick_config(1);
-  const auto data = make_toy_data(mc, 2, 60, 6);
-  Trainer t(mc, tc, {"x", "y"});
-  t.initialize(data.view());
   const std::string path = temp_path("bad.ckpt");
-  t.save_checkpoint(path);
+  checkpointed_toy(6, path);
   const auto size = std::filesystem::file_size(path);
   std::filesystem::resize_file(path, size / 2);
   EXPECT_THROW(Trainer::resume(path), FormatError);
@@ -212,4 +220,90 @@ TEST(Trainer, AugmentedWindowsAreValidated) {
   EXPECT_THROW(tc.validate(), InvalidArgument);
   tc.augment_probability = 0.25f;
   EXPECT_FLOAT_EQ(train_config_from_json(train_config_to_json(tc), "t").augment_probability, 0.25f);
+}
+
+namespace {
+/// The toy's motion shrunk by `factor` around each template (a face that moves less).
+gdpnet::testing::ToyData shrunk(gdpnet::testing::ToyData d, float factor) {
+  const int64_t m = 3 * int64_t(d.cfg.num_vertices);
+  for (int64_t f = 0; f < d.frames; ++f)
+    for (int64_t j = 0; j < m; ++j) {
+      const float t = d.templates[size_t(d.template_index[size_t(f)] * m + j)];
+      float& y = d.vertices[size_t(f * m + j)];
+      y = t + factor * (y - t);
+    }
+  return d;
+}
+}  // namespace
+
+TEST(Trainer, AdamEpsIsRelativeToTheDataScale) {
+  ModelConfig mc = toy_config();
+  TrainConfig tc = quick_config(1);
+  apply_variant('a', mc, tc);
+  const auto data = make_toy_data(mc, 4, 60, 11);
+  const int64_t m = 3 * int64_t(mc.num_vertices);
+  double sq = 0;
+  for (int64_t f = 0; f < data.frames; ++f)
+    for (int64_t j = 0; j < m; ++j) {
+      const double d = double(data.vertices[size_t(f * m + j)]) -
+                       data.templates[size_t(data.template_index[size_t(f)] * m + j)];
+      sq += d * d;
+    }
+  const double want = sq / double(data.frames * mc.num_vertices);
+  ASSERT_TRUE(tc.adam_eps_relative);  // the default
+  Trainer rel(mc, tc, {"x", "y"});
+  rel.initialize(data.view());
+  EXPECT_NEAR(rel.data_scale(), want, 1e-9 * want);
+  EXPECT_FLOAT_EQ(rel.effective_adam_eps(), float(tc.adam_eps * want));
+  tc.adam_eps_relative = false;
+  Trainer abs(mc, tc, {"x", "y"});
+  abs.initialize(data.view());
+  EXPECT_EQ(abs.effective_adam_eps(), tc.adam_eps);
+}
+
+TEST(Trainer, RelativeEpsKeepsSmallMotionTraining) {
+  // The toy's motion shrunk 100x: the gradients shrink 10^4x (L_r is quadratic), below
+  // Adam's absolute eps = 1e-8. With the absolute eps the validation loss then falls to
+  // about half in 10 epochs; with the relative one to about a quarter.
+  ModelConfig mc = toy_config();
+  TrainConfig tc = quick_config(10);
+  tc.learning_rate = 1e-3f;
+  apply_variant('a', mc, tc);
+  auto ratio = [&](float factor, bool relative) {
+    const auto train = shrunk(make_toy_data(mc, 8, 120, 1), factor);
+    const auto val = shrunk(make_toy_data(mc, 2, 120, 2), factor);
+    TrainConfig c = tc;
+    c.adam_eps_relative = relative;
+    Trainer t(mc, c, {"alice", "bob"});
+    t.initialize(train.view());
+    const double before = t.evaluate(val.view()).val_loss;
+    EXPECT_TRUE(t.run(train.view()));
+    return t.evaluate(val.view()).val_loss / before;
+  };
+  const double relative = ratio(0.01f, true), absolute = ratio(0.01f, false);
+  EXPECT_LT(relative, 0.7 * absolute) << "validation loss ratio " << relative << " (relative eps) vs "
+                                      << absolute << " (absolute)";
+}
+
+TEST(Trainer, CheckpointKeepsTheEpsMode) {
+  const std::string ckpt = temp_path("eps.ckpt");
+  const auto t = checkpointed_toy(12, ckpt);
+  auto back = Trainer::resume(ckpt);
+  EXPECT_TRUE(back->train_config().adam_eps_relative);
+  EXPECT_EQ(back->data_scale(), t->data_scale());
+  EXPECT_EQ(back->effective_adam_eps(), t->effective_adam_eps());
+  // A checkpoint from before the field existed (no adam_eps_relative, no data_scale)
+  // resumes with the absolute eps it was trained with.
+  st::File f = st::read_file(ckpt);
+  auto cfg = nlohmann::json::parse(f.metadata.at("train_config"));
+  cfg.erase("adam_eps_relative");
+  f.metadata["train_config"] = cfg.dump();
+  auto state = nlohmann::json::parse(f.metadata.at("state"));
+  state.erase("data_scale");
+  f.metadata["state"] = state.dump();
+  const std::string old = temp_path("eps_old.ckpt");
+  st::write_file(old, f);
+  auto legacy = Trainer::resume(old);
+  EXPECT_FALSE(legacy->train_config().adam_eps_relative);
+  EXPECT_EQ(legacy->effective_adam_eps(), TrainConfig{}.adam_eps);
 }

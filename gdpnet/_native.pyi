@@ -45,6 +45,7 @@ class TrainConfig:
     beta1: float
     beta2: float
     adam_eps: float
+    adam_eps_relative: bool
     pairs_per_batch: int
     epochs: int
     seed: int
@@ -102,6 +103,8 @@ class Trainer:
     model_config: ModelConfig
     train_config: TrainConfig
     def steps_per_epoch(self, frames: int) -> int: ...
+    data_scale: float
+    effective_adam_eps: float
     def parameters_flat(self) -> npt.NDArray[np.float32]: ...
 
 def pca(data: npt.ArrayLike, components: int = 50, power_iterations: int = 2,

@@ -81,7 +81,7 @@ def per_vertex_error(model, ds: vocaset.VocaSet, split: str, style=ex.MEAN_STYLE
 def train_variant(variant: str, seed: int, ds: vocaset.VocaSet, train: dict, val: Optional[dict],
                   epochs: int, threads: int, learning_rate: float, constraint: Optional[str],
                   progress: Optional[Callable[[dict], None]] = None, lambda1: Optional[float] = None,
-                  augment: float = 0.0):
+                  augment: float = 0.0, absolute_eps: bool = False):
     mc, tc = make_configs(variant, num_vertices=ds.num_vertices, feature_dim=train["features"].shape[2],
                           num_identities=len(ds.train_subjects), feature_type=nat.NATIVE_FEATURE_TYPE,
                           fps=ex.corpus_fps(ds), epochs=epochs, seed=seed, threads=threads)
@@ -90,6 +90,7 @@ def train_variant(variant: str, seed: int, ds: vocaset.VocaSet, train: dict, val
     if lambda1 is not None:
         tc.lambda1 = lambda1
     tc.augment_probability = augment if "features_augmented" in train else 0.0
+    tc.adam_eps_relative = not absolute_eps
     if constraint and tc.constraint in (nat.Constraint.HSIC, nat.Constraint.NORMALIZED_HSIC):
         tc.constraint = nat.parse_constraint(constraint)
     trainer = nat.Trainer(mc, tc, ds.train_subjects)
@@ -258,11 +259,12 @@ def run(args) -> int:
 
             model, history, secs, cname = train_variant(v, seed, ds, train, val, args.epochs, args.threads,
                                                         args.learning_rate, args.constraint, progress,
-                                                        args.lambda1, args.augment)
+                                                        args.lambda1, args.augment, args.absolute_eps)
             path = os.path.join(args.out, "models", f"variant_{v}_seed{seed}.safetensors")
             model.save(path)
             geo_s = geo.get("seconds", 0.0) if (COMPONENTS[v][0] or COMPONENTS[v][1]) else 0.0
             r = {"variant": v, "seed": seed, "constraint": cname, "lambda1": args.lambda1,
+                 "adam_eps_relative": not args.absolute_eps,
                  "train_s": secs + aug_s + geo_s, "gdpnet_train_s": secs, "history": history, "model": path}
             r.update(_evaluate_run(model, ds, cross, lips, args.noise))
             runs.append(r)
@@ -357,6 +359,9 @@ def add_parser(sub) -> None:
     a.add_argument("--no-noise", dest="noise", action="store_false", help="skip the noise column")
     a.add_argument("--evaluate-only", action="store_true",
                    help="evaluate the models of an existing report in --out again and rewrite its tables")
+    a.add_argument("--absolute-eps", action="store_true",
+                   help="Adam's eps absolute (the SPEC literally; before session 4) instead of relative to "
+                        "the data's scale")
     a.add_argument("--augment", type=float, default=0.5,
                    help="noise augmentation probability for every variant (gdpnet.augment; 0 = off)")
     a.set_defaults(func=run)

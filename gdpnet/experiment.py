@@ -125,6 +125,7 @@ def train_command(args) -> int:
             tc.checkpoint_path = args.checkpoint
         aug_s = add_augmentation(ds, train, tinfo, args.features, args.augment, seed=tc.seed)
         tc.augment_probability = float(args.augment) if "features_augmented" in train else 0.0
+        tc.adam_eps_relative = not args.absolute_eps
         trainer = nat.Trainer(mc, tc, ds.train_subjects)
     geo = {}
     if tc.constraint != nat.Constraint.NONE:
@@ -154,6 +155,7 @@ def train_command(args) -> int:
                    completed=bool(done), frames=int(len(train["features"])), load_s=round(load_s, 2),
                    train_s=round(train_s, 2), augment_s=round(aug_s, 2),
                    augment_probability=float(tc.augment_probability) if "features_augmented" in train else 0.0,
+                   adam_eps_relative=bool(tc.adam_eps_relative), adam_eps_effective=float(trainer.effective_adam_eps),
                    geometry=geo, history=trainer.history)
     if args.report:
         with open(args.report, "w") as f:
@@ -312,6 +314,8 @@ def add_parsers(sub) -> None:
     t.add_argument("--mgcn", help="MGCN file: reused when it exists, else the trained one is saved there")
     t.add_argument("--mgcn-epochs", type=int, default=8, help="MGCN training epochs (default 8)")
     t.add_argument("--report", help="write a JSON summary (history, times) here")
+    t.add_argument("--absolute-eps", action="store_true",
+                   help="Adam's eps absolute (the SPEC literally) instead of relative to the data's scale")
     t.add_argument("--augment", type=float, default=0.5,
                    help="probability that a training pair sees a noisy copy of its audio (gdpnet.augment; "
                         "default 0.5, 0 = off)")

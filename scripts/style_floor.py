@@ -12,6 +12,13 @@ that knows every phoneme and its timing but assumes that style:
 - ``unit``: gains 1, offset 0;
 - each training speaker's style.
 
+Each style is rendered twice: on the speaker's own mouth rig, and as the mean of the
+displacements that the training speakers' rigs give (``.../train rigs``), added to the
+speaker's template. The second is what a model that predicts displacements from the
+audio and a training identity (VOCA, GDPnet) can at best know: it never sees how the
+test speaker's mouth shape changes the motion. ``mean/train rigs`` is therefore the
+floor of such a model's error conditioned on the mean style.
+
     /usr/bin/python3 scripts/style_floor.py --data DIR --split test [--json]
 """
 import argparse
@@ -47,7 +54,10 @@ def main(argv=None):
     ap.add_argument("--split", default="test", choices=["val", "test"])
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args(argv)
-    ds = vocaset.VocaSet(args.data)
+    try:
+        ds = vocaset.VocaSet(args.data)
+    except (OSError, ValueError) as exc:
+        raise SystemExit(f"style_floor: {exc}") from None
     info = ds.corpus
     if not info or "speakers" not in info:
         raise SystemExit(f"{args.data}: not a gdpnet synth corpus (no speakers in corpus.json)")
@@ -56,23 +66,30 @@ def main(argv=None):
     styles = {"mean": (np.mean([s["gains"] for s in train], 0), float(np.mean([s["timing_offset_s"] for s in train]))),
               "unit": (np.ones(6), 0.0)}
     styles.update({s["name"]: (np.asarray(s["gains"]), s["timing_offset_s"]) for s in train})
-    sums, frames = {}, 0
+    sums, frames, train_rigs = {}, 0, None
     for subj, sent in ds.available(args.split):
         gt = ds.sentence_vertices(subj, sent)
         utt, dur = rerender(info, subj, info["texts"][subj][sent], len(gt))
         rig = nat.MouthRig(ds.templates[subj], info["mouth_loop"])
+        if train_rigs is None:
+            train_rigs = [(nat.MouthRig(ds.templates[s["name"]], info["mouth_loop"]), ds.templates[s["name"]])
+                          for s in train]
         own = speakers[subj]
         for name, (gains, offset) in [("own", (own["gains"], own["timing_offset_s"]))] + list(styles.items()):
             track = nat.articulation_track(utt["phonemes"], dur, info["fps"], gains=[float(g) for g in gains],
                                            timing_offset_s=float(offset))
             pred = rig.animate(track, gt.shape[1])
             sums[name] = sums.get(name, 0.0) + np.linalg.norm(pred - gt, axis=2).mean() * len(gt)
+            if name in ("own", "mean"):
+                disp = np.mean([r.animate(track, gt.shape[1]) - t for r, t in train_rigs], 0)
+                key = f"{name}/train rigs"
+                sums[key] = sums.get(key, 0.0) + np.linalg.norm(ds.templates[subj] + disp - gt, axis=2).mean() * len(gt)
         frames += len(gt)
     res = {name: 1e3 * v / frames for name, v in sums.items()}
     if args.json:
         print(json.dumps({"split": args.split, "frames": frames, "mve_mm": res}))
     else:
-        print(f"{args.split}: {frames} frames; mean vertex error (mm) of a phoneme oracle with the style of")
+        print(f"{args.split}: {frames} frames; mean vertex error (mm) of a phoneme oracle with the style (/rig) of")
         for name, v in res.items():
             print(f"  {name:<16} {v:.4f}")
     return 0

@@ -23,6 +23,13 @@ def test_train_then_eval(tiny, tmp_path, capsys):
                      "--learning-rate", "1e-3", "--report", report]) == 0
     rep = json.load(open(report))
     assert rep["completed"] and len(rep["history"]) == 3 and rep["constraint"] == "NONE"
+    # Adam's eps is relative to the data's scale: 1e-8 times the mean squared displacement.
+    ds = vocaset.VocaSet(tiny)
+    disp = np.concatenate([(ds.sentence_vertices(s, q) - ds.templates[s]).reshape(-1, 3)
+                           for s, q in ds.available("train")])
+    assert rep["adam_eps_relative"] is True
+    assert rep["adam_eps_effective"] == pytest.approx(1e-8 * float((disp.astype(np.float64) ** 2).sum(1).mean()),
+                                                      rel=1e-4)
     m = gdpnet.Model.load(model)
     assert m.feature_type == gdpnet.NATIVE_FEATURE_TYPE and m.num_vertices == len(gdpnet.demo_head()["vertices"])
     capsys.readouterr()
@@ -36,6 +43,14 @@ def test_train_then_eval(tiny, tmp_path, capsys):
     assert res["mean"]["mve_mm"] == pytest.approx(s["mve_mm"])
     assert s["lve_mm"] ** 2 == pytest.approx(s["lve_mm2"])
     assert res["baseline"]["mean"]["mve_mm"] > 0
+
+
+def test_train_with_absolute_eps(tiny, tmp_path):
+    report = str(tmp_path / "r.json")
+    assert cli.main(["train", "--data", tiny, "--out", str(tmp_path / "m.safetensors"), "--variant", "a",
+                     "--epochs", "1", "--absolute-eps", "--augment", "0", "--report", report]) == 0
+    rep = json.load(open(report))
+    assert rep["adam_eps_relative"] is False and rep["adam_eps_effective"] == pytest.approx(1e-8)
 
 
 def test_mean_displacement_baseline_by_hand(tiny):

@@ -253,6 +253,7 @@ PYBIND11_MODULE(_native, m) {
       .def_readwrite("beta1", &TrainConfig::beta1)
       .def_readwrite("beta2", &TrainConfig::beta2)
       .def_readwrite("adam_eps", &TrainConfig::adam_eps)
+      .def_readwrite("adam_eps_relative", &TrainConfig::adam_eps_relative)
       .def_readwrite("pairs_per_batch", &TrainConfig::pairs_per_batch)
       .def_readwrite("epochs", &TrainConfig::epochs)
       .def_readwrite("seed", &TrainConfig::seed)
@@ -450,6 +451,10 @@ PYBIND11_MODULE(_native, m) {
       .def_property_readonly("model_config", &Trainer::model_config)
       .def_property_readonly("train_config", &Trainer::train_config)
       .def("steps_per_epoch", &Trainer::steps_per_epoch, py::arg("frames"))
+      .def_property_readonly("data_scale", &Trainer::data_scale,
+                             "mean squared displacement of the training frames from their templates")
+      .def_property_readonly("effective_adam_eps", &Trainer::effective_adam_eps,
+                             "the eps Adam adds (adam_eps * data_scale when adam_eps_relative)")
       .def("parameters_flat", [](const Trainer& t) {
             return copy_array(t.params().data(), {py::ssize_t(t.params().size())}); },
           "The flat parameter buffer (for exact comparisons).");

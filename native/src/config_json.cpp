@@ -121,6 +121,7 @@ std::string train_config_to_json(const TrainConfig& c) {
   j["beta1"] = c.beta1;
   j["beta2"] = c.beta2;
   j["adam_eps"] = c.adam_eps;
+  j["adam_eps_relative"] = c.adam_eps_relative;
   j["pairs_per_batch"] = c.pairs_per_batch;
   j["epochs"] = c.epochs;
   j["seed"] = c.seed;
@@ -145,6 +146,7 @@ TrainConfig train_config_from_json(const std::string& text, const std::string& w
   field(j, "beta1", c.beta1, what, seen);
   field(j, "beta2", c.beta2, what, seen);
   field(j, "adam_eps", c.adam_eps, what, seen);
+  field(j, "adam_eps_relative", c.adam_eps_relative, what, seen);
   field(j, "pairs_per_batch", c.pairs_per_batch, what, seen);
   field(j, "epochs", c.epochs, what, seen);
   field(j, "seed", c.seed, what, seen);

@@ -11,6 +11,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <limits>
 #include <cstring>
 #include <random>
 
@@ -196,6 +197,18 @@ void Trainer::initialize(const TrainData& train, const PcaConfig& pca_cfg, const
   pc.seed = tc_.seed;
   if (pc.threads == 0) pc.threads = tc_.threads;
   const PcaResult pca = pca_top_components(train.frames, m, rows, pc, cancel);
+  // Mean over frames and vertices of |y - template|^2: the scale of L_r (adam_eps_relative).
+  double sq_sum = 0;
+#pragma omp parallel for reduction(+ : sq_sum) schedule(static) if (train.frames * m > 65536)
+  for (int64_t f = 0; f < train.frames; ++f) {
+    const float* y = train.vertices + f * m;
+    const float* p = train.templates + int64_t(train.template_index[f]) * m;
+    double acc = 0;
+    for (int64_t j = 0; j < m; ++j) acc += double(y[j] - p[j]) * double(y[j] - p[j]);
+    sq_sum += acc;
+  }
+  const double scale = sq_sum / (double(train.frames) * double(c.num_vertices));
+  data_scale_ = scale > 0 && std::isfinite(scale) ? scale : 1.0;
   float* w = params_.data() + net_.layout()[ParamLayout::kOutW].offset;  // (3N, K)
   for (int64_t i = 0; i < m; ++i)
     for (int k = 0; k < c.num_coeffs; ++k) w[i * c.num_coeffs + k] = pca.components(k, i);
@@ -228,10 +241,16 @@ void Trainer::initialize(const TrainData& train, const PcaConfig& pca_cfg, const
   initialized_ = true;
 }
 
+float Trainer::effective_adam_eps() const {
+  if (!tc_.adam_eps_relative) return tc_.adam_eps;
+  // Kept above float's smallest normal number, so that eps stays a real floor.
+  return std::max(float(double(tc_.adam_eps) * data_scale_), std::numeric_limits<float>::min());
+}
+
 void Trainer::adam_update() {
   const int64_t n = int64_t(params_.size());
   const double t = double(global_step_);
-  const float b1 = tc_.beta1, b2 = tc_.beta2, eps = tc_.adam_eps;
+  const float b1 = tc_.beta1, b2 = tc_.beta2, eps = effective_adam_eps();
   const float c1 = float(1.0 / (1.0 - std::pow(double(b1), t)));
   const float c2 = float(1.0 / (1.0 - std::pow(double(b2), t)));
   const float lr = tc_.learning_rate;
@@ -434,7 +453,8 @@ bool Trainer::run(const TrainData& train, const TrainData* val, const TrainProgr
 Model Trainer::model() const {
   require(initialized_, "trainer: not initialised");
   json summary{{"constraint", constraint_name(tc_.constraint)}, {"epochs", epoch_},
-               {"global_step", global_step_}, {"seed", tc_.seed}};
+               {"global_step", global_step_}, {"seed", tc_.seed},
+               {"adam_eps_effective", effective_adam_eps()}};
   if (!history_.empty()) summary["last_epoch"] = stats_to_json(history_.back());
   return Model(net_.config(), names_, norm_, std::vector<float>(params_.begin(), params_.end()),
                {{"training", summary.dump()}});
@@ -453,7 +473,8 @@ void Trainer::save_checkpoint(const std::string& path) const {
   f.metadata["state"] = json{{"epoch", epoch_}, {"step_in_epoch", step_in_epoch_},
                              {"global_step", global_step_},
                              {"sums", {sums_[0], sums_[1], sums_[2], sums_[3]}},
-                             {"epoch_seconds", epoch_seconds_}, {"history", hist}}
+                             {"epoch_seconds", epoch_seconds_}, {"data_scale", data_scale_},
+                             {"history", hist}}
                             .dump();
   detail::put_params(f, net_.layout(), "param.", params_.data());
   detail::put_params(f, net_.layout(), "adam_m.", adam_m_.data());
@@ -474,6 +495,8 @@ std::unique_ptr<Trainer> Trainer::resume(const std::string& path, int epochs_ove
                       "' is not supported (expected " + std::to_string(kCheckpointVersion) + ")");
   const ModelConfig mc = model_config_from_json(meta("config"), path + ": metadata 'config'");
   TrainConfig tc = train_config_from_json(meta("train_config"), path + ": metadata 'train_config'");
+  // Checkpoints written before adam_eps_relative existed trained with an absolute eps.
+  if (!json::parse(meta("train_config")).contains("adam_eps_relative")) tc.adam_eps_relative = false;
   if (epochs_override > 0) tc.epochs = epochs_override;
   std::vector<std::string> names;
   json state;
@@ -502,6 +525,8 @@ std::unique_ptr<Trainer> Trainer::resume(const std::string& path, int epochs_ove
     if (sums.size() != 4) throw FormatError("sums");
     std::copy(sums.begin(), sums.end(), t->sums_);
     t->epoch_seconds_ = state.at("epoch_seconds").get<double>();
+    t->data_scale_ = state.value("data_scale", 1.0);  // absent in older checkpoints
+    if (!(t->data_scale_ > 0) || !std::isfinite(t->data_scale_)) throw FormatError("data_scale");
     for (const auto& h : state.at("history")) t->history_.push_back(stats_from_json(h));
   } catch (const std::exception& e) {
     throw FormatError(path + ": metadata 'state' is malformed (" + e.what() + ")");

@@ -50,6 +50,15 @@ struct TrainConfig {
   float huber_xi = 1.0f;
   float learning_rate = 1e-4f;
   float beta1 = 0.9f, beta2 = 0.999f, adam_eps = 1e-8f;
+  /// true: adam_eps is relative to the data's scale: Adam adds adam_eps * s, where s is
+  /// the training frames' mean squared displacement from their templates (the L_r of
+  /// predicting the template; Trainer::data_scale()). That is Adam on L / s, a loss of
+  /// order one: eps then stays far below the gradients whatever the meshes' unit or
+  /// motion size. false: eps absolute, the SPEC taken literally; with meshes in metres and
+  /// mouth-only motion (s ~ 1e-6 m^2) 1e-8 is above most gradients and damps every layer
+  /// that only the reconstruction trains (docs/evaluation.md). Checkpoints written before
+  /// this field existed resume with false.
+  bool adam_eps_relative = true;
   int pairs_per_batch = 64;    ///< a batch is this many (previous, current) frame pairs
   int epochs = 50;
   uint64_t seed = 0;           ///< weights init and per-epoch shuffling

@@ -87,6 +87,11 @@ class Trainer {
   int64_t global_step() const { return global_step_; }
   bool initialized() const { return initialized_; }
   const AVec<float>& params() const { return params_; }
+  /// The training frames' mean squared displacement from their templates (m^2 for
+  /// meshes in metres), set by initialize(); 1 before that or for motionless data.
+  double data_scale() const { return data_scale_; }
+  /// The eps Adam adds: adam_eps * data_scale() with adam_eps_relative, else adam_eps.
+  float effective_adam_eps() const;
 
   /// Steps per epoch for a training set of `frames` frames.
   int64_t steps_per_epoch(int64_t frames) const;
@@ -106,6 +111,7 @@ class Trainer {
   TrainConfig tc_;
   std::vector<std::string> names_;
   FeatureNorm norm_;
+  double data_scale_ = 1.0;
   AVec<float> params_, grads_, adam_m_, adam_v_;
   int epoch_ = 0;
   int64_t step_in_epoch_ = 0, global_step_ = 0;
