@@ -11,8 +11,8 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
-#include <limits>
 #include <cstring>
+#include <limits>
 #include <random>
 
 namespace gdpnet {
@@ -198,15 +198,19 @@ void Trainer::initialize(const TrainData& train, const PcaConfig& pca_cfg, const
   if (pc.threads == 0) pc.threads = tc_.threads;
   const PcaResult pca = pca_top_components(train.frames, m, rows, pc, cancel);
   // Mean over frames and vertices of |y - template|^2: the scale of L_r (adam_eps_relative).
-  double sq_sum = 0;
-#pragma omp parallel for reduction(+ : sq_sum) schedule(static) if (train.frames * m > 65536)
+  // One partial sum per frame, added in frame order, so the result (and every weight
+  // trained with it) does not depend on the thread count or scheduling.
+  std::vector<double> frame_sq(size_t(train.frames), 0.0);
+#pragma omp parallel for schedule(static) if (train.frames * m > 65536)
   for (int64_t f = 0; f < train.frames; ++f) {
     const float* y = train.vertices + f * m;
     const float* p = train.templates + int64_t(train.template_index[f]) * m;
     double acc = 0;
     for (int64_t j = 0; j < m; ++j) acc += double(y[j] - p[j]) * double(y[j] - p[j]);
-    sq_sum += acc;
+    frame_sq[size_t(f)] = acc;
   }
+  double sq_sum = 0;
+  for (const double v : frame_sq) sq_sum += v;
   const double scale = sq_sum / (double(train.frames) * double(c.num_vertices));
   data_scale_ = scale > 0 && std::isfinite(scale) ? scale : 1.0;
   float* w = params_.data() + net_.layout()[ParamLayout::kOutW].offset;  // (3N, K)
