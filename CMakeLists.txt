@@ -39,7 +39,9 @@ set(GDPNET_WARNINGS -Wall -Wextra -Wpedantic -Wno-unused-parameter)
 if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
   list(APPEND GDPNET_WARNINGS -Wno-maybe-uninitialized)
 endif()
-set(GDPNET_OPT_FLAGS "")
+# No errno from math functions (the core never reads it): lets GCC vectorise sqrt and
+# friends (Adam's update ran scalar without it). Values are unchanged: IEEE sqrt is exact.
+set(GDPNET_OPT_FLAGS -fno-math-errno)
 if(GDPNET_NATIVE_ARCH)
   list(APPEND GDPNET_OPT_FLAGS -march=native)
 endif()

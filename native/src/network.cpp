@@ -260,11 +260,8 @@ LossTerms Network<T>::loss_and_grad(const T* P, const FeatureNorm& norm, const B
   forward_coeffs(P, norm, B, bt.features, bt.style, a);
 
   // Output layer fused with the residual: E = (template - y) + b + C W^T   (B, 3N)
-  MapR<T> E(bt.residual, B, M);
   CMapR<T> Wout(P + L[ParamLayout::kOutW].offset, M, K);
-  CMapV<T> bout(P + L[ParamLayout::kOutB].offset, M);
-  E.rowwise() += bout.transpose();
-  gemm_abt_add(B, M, K, a.c.data(), Wout.data(), bt.residual);
+  gemm_abt_add(B, M, K, a.c.data(), Wout.data(), bt.residual, P + L[ParamLayout::kOutB].offset);
 
   LossTerms out;
   const ReconLoss rl = recon_loss_forward_backward(bt.pairs, M, c.num_vertices, 1.0, opt.lambda2,

@@ -49,9 +49,10 @@ void for_blocks(const Split& s, F&& f) {
 int team_size() { return std::max(1, omp_get_max_threads()); }
 
 template <typename T>
-void gemm_abt_add(int64_t rows, int64_t n, int64_t k, const T* A, const T* B, T* Y) {
+void gemm_abt_add(int64_t rows, int64_t n, int64_t k, const T* A, const T* B, T* Y, const T* bias) {
   for_blocks(Split{n, parts_for(rows * n * k, n)}, [&](int, int64_t c0, int64_t c1) {
     BlockMap<T> y(Y + c0, rows, c1 - c0, Stride(n));
+    if (bias) y.rowwise() += CMapV<T>(bias + c0, c1 - c0).transpose();
     y.noalias() += CMapR<T>(A, rows, k) * CMapR<T>(B + c0 * k, c1 - c0, k).transpose();
   });
 }
@@ -87,8 +88,10 @@ void colsum_add(int64_t rows, int64_t n, const T* E, T* out) {
   });
 }
 
-template void gemm_abt_add<float>(int64_t, int64_t, int64_t, const float*, const float*, float*);
-template void gemm_abt_add<double>(int64_t, int64_t, int64_t, const double*, const double*, double*);
+template void gemm_abt_add<float>(int64_t, int64_t, int64_t, const float*, const float*, float*,
+                                  const float*);
+template void gemm_abt_add<double>(int64_t, int64_t, int64_t, const double*, const double*, double*,
+                                   const double*);
 template void gemm_atb_add<float>(int64_t, int64_t, int64_t, const float*, const float*, float*);
 template void gemm_atb_add<double>(int64_t, int64_t, int64_t, const double*, const double*, double*);
 template void gemm_ab<float>(int64_t, int64_t, int64_t, const float*, const float*, float*);

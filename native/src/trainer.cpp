@@ -263,12 +263,18 @@ void Trainer::adam_update() {
   constexpr int64_t kBlock = 16384;
   const int64_t blocks = (n + kBlock - 1) / kBlock;
 #pragma omp parallel for schedule(dynamic, 1) if (blocks > 4)
-  for (int64_t b = 0; b < blocks; ++b)
-    for (int64_t i = b * kBlock; i < std::min(n, (b + 1) * kBlock); ++i) {
-      mm[i] = b1 * mm[i] + (1.f - b1) * g[i];
-      vv[i] = b2 * vv[i] + (1.f - b2) * g[i] * g[i];
-      p[i] -= lr * (mm[i] * c1) / (std::sqrt(vv[i] * c2) + eps);
+  for (int64_t b = 0; b < blocks; ++b) {
+    // Bounds hoisted and moments in locals: GCC then vectorises the loop (with IEEE
+    // vsqrtps/vdivps, given -fno-math-errno); the old form with re-read stores ran scalar.
+    const int64_t i0 = b * kBlock, i1 = std::min(n, i0 + kBlock);
+    for (int64_t i = i0; i < i1; ++i) {
+      const float m = b1 * mm[i] + (1.f - b1) * g[i];
+      const float v = b2 * vv[i] + (1.f - b2) * g[i] * g[i];
+      mm[i] = m;
+      vv[i] = v;
+      p[i] -= lr * (m * c1) / (std::sqrt(v * c2) + eps);
     }
+  }
 }
 
 void Trainer::gather(const TrainData& d, const std::vector<int64_t>& frame, const std::vector<uint8_t>& source,
@@ -361,10 +367,9 @@ EpochStats Trainer::evaluate(const TrainData& d) const {
     gather(d, frame, std::vector<uint8_t>(size_t(B), 0), feat, style, res, nullptr);  // clean windows
     act.resize(c, net_.layout(), B);
     net_.forward_coeffs(params_.data(), norm_, B, feat.data(), style.data(), act);
-    MapR<float> E(res.data(), B, m);
-    E.rowwise() += CMapV<float>(params_.data() + net_.layout()[ParamLayout::kOutB].offset, m).transpose();
     gemm_abt_add<float>(B, m, c.num_coeffs, act.c.data(),
-                        params_.data() + net_.layout()[ParamLayout::kOutW].offset, res.data());
+                        params_.data() + net_.layout()[ParamLayout::kOutW].offset, res.data(),
+                        params_.data() + net_.layout()[ParamLayout::kOutB].offset);
     const layers::ReconLoss rl =
         layers::recon_loss_forward_backward(p, m, c.num_vertices, 1.0, 1.0, res.data());
     pos += rl.position * p;

@@ -16,9 +16,11 @@ namespace gdpnet {
 /// Threads the calling thread's next parallel region would use (omp_get_max_threads()).
 int team_size();
 
-/// Y (rows, n) += A (rows, k) * B^T with B (n, k); all row-major. Splits n.
+/// Y (rows, n) += A (rows, k) * B^T with B (n, k); all row-major. Splits n. With a
+/// `bias` (n), every row of Y gets it added first, in the same pass over Y's blocks.
 template <typename T>
-void gemm_abt_add(int64_t rows, int64_t n, int64_t k, const T* A, const T* B, T* Y);
+void gemm_abt_add(int64_t rows, int64_t n, int64_t k, const T* A, const T* B, T* Y,
+                  const T* bias = nullptr);
 
 /// G (n, k) += E^T * C with E (rows, n), C (rows, k); all row-major. Splits n.
 template <typename T>

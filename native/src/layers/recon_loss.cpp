@@ -17,16 +17,34 @@ ReconLoss recon_loss_forward_backward(int pairs, int64_t m, int num_vertices, do
   for (int p = 0; p < pairs; ++p) {
     T* ep = e + int64_t(p) * m;            // previous frame (P, M)
     T* ec = e + int64_t(pairs + p) * m;    // current frame
-    double sp = 0, sv = 0;
-    for (int64_t j = 0; j < m; ++j) {
+    // kLanes independent double accumulators, so that the compiler vectorises the sums
+    // (one accumulator is a serial dependency chain); lanes are added in a fixed order.
+    constexpr int kLanes = 16;
+    double sp[kLanes] = {}, sv[kLanes] = {};
+    const int64_t body = m / kLanes * kLanes;
+    for (int64_t j0 = 0; j0 < body; j0 += kLanes)
+      for (int l = 0; l < kLanes; ++l) {
+        const int64_t j = j0 + l;
+        const T a = ep[j], c = ec[j], v = c - a;
+        sp[l] += double(a) * a + double(c) * c;
+        sv[l] += double(v) * v;
+        ep[j] = gp * a - gv * v;
+        ec[j] = gp * c + gv * v;
+      }
+    for (int64_t j = body; j < m; ++j) {
       const T a = ep[j], c = ec[j], v = c - a;
-      sp += double(a) * a + double(c) * c;
-      sv += double(v) * v;
+      sp[0] += double(a) * a + double(c) * c;
+      sv[0] += double(v) * v;
       ep[j] = gp * a - gv * v;
       ec[j] = gp * c + gv * v;
     }
-    pos[p] = sp;
-    vel[p] = sv;
+    double tp = 0, tv = 0;
+    for (int l = 0; l < kLanes; ++l) {
+      tp += sp[l];
+      tv += sv[l];
+    }
+    pos[p] = tp;
+    vel[p] = tv;
   }
   ReconLoss out;
   for (int p = 0; p < pairs; ++p) {
