@@ -222,6 +222,70 @@ TEST(Trainer, AugmentedWindowsAreValidated) {
   EXPECT_FLOAT_EQ(train_config_from_json(train_config_to_json(tc), "t").augment_probability, 0.25f);
 }
 
+// Several degraded copies: an augmented pair picks one copy (the same for both frames); the
+// choice only selects windows, so two identical copies train exactly as one, and a second,
+// different copy is really used.
+TEST(Trainer, AugmentedCopiesAreDrawnUniformly) {
+  ModelConfig mc = toy_config();
+  TrainConfig tc = quick_config(2);
+  apply_variant('f', mc, tc);
+  const auto data = make_toy_data(mc, 4, 100, 11);
+  const size_t n = data.features.size();
+  std::vector<float> a = data.features, b = data.features;
+  for (size_t i = 0; i < n; ++i) {
+    a[i] += 0.5f * std::sin(0.37f * float(i));
+    b[i] -= 0.4f * std::cos(0.23f * float(i));
+  }
+  auto run = [&](int copies, const std::vector<float>& windows) {
+    TrainConfig c = tc;
+    c.augment_probability = 0.5f;
+    c.augment_copies = copies;
+    TrainData d = data.view();
+    d.features_augmented = windows.data();
+    d.augmented_copies = copies;
+    Trainer t(mc, c, {"x", "y"});
+    t.initialize(d);
+    t.run(d);
+    return std::vector<float>(t.params().begin(), t.params().end());
+  };
+  std::vector<float> aa(a), ab(a);
+  aa.insert(aa.end(), a.begin(), a.end());
+  ab.insert(ab.end(), b.begin(), b.end());
+  const auto one = run(1, a);
+  EXPECT_EQ(one, run(2, aa)) << "two identical copies must train as one";
+  const auto two = run(2, ab);
+  EXPECT_NE(one, two) << "the second copy was never used";
+  EXPECT_EQ(two, run(2, ab)) << "the copy draw must be deterministic";
+
+  // The data must hold the copies the config asks for; NaN in a later copy is named.
+  TrainConfig c = tc;
+  c.augment_copies = 3;
+  TrainData d = data.view();
+  d.features_augmented = ab.data();
+  d.augmented_copies = 2;
+  Trainer t(mc, c, {"x", "y"});
+  try {
+    t.initialize(d);
+    ADD_FAILURE() << "2 copies were accepted for a config of 3";
+  } catch (const InvalidArgument& e) {
+    EXPECT_NE(std::string(e.what()).find("holds 2 degraded copies, the train config asks for 3"),
+              std::string::npos) << e.what();
+  }
+  c.augment_copies = 2;
+  ab[n + size_t(mc.window * mc.feature_dim * 17 + 5)] = std::nanf("");
+  Trainer t2(mc, c, {"x", "y"});
+  try {
+    t2.initialize(d);
+    ADD_FAILURE() << "NaN in the second copy was accepted";
+  } catch (const InvalidArgument& e) {
+    EXPECT_NE(std::string(e.what()).find("augmented features of frame 17 (copy 1)"), std::string::npos) << e.what();
+  }
+  c.augment_copies = 0;
+  EXPECT_THROW(c.validate(), InvalidArgument);
+  c.augment_copies = 4;
+  EXPECT_EQ(train_config_from_json(train_config_to_json(c), "t").augment_copies, 4);
+}
+
 namespace {
 /// The toy's motion shrunk by `factor` around each template (a face that moves less).
 gdpnet::testing::ToyData shrunk(gdpnet::testing::ToyData d, float factor) {

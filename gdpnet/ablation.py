@@ -82,6 +82,8 @@ def train_variant(variant: str, seed: int, ds: vocaset.VocaSet, train: dict, val
                   epochs: int, threads: int, learning_rate: float, constraint: Optional[str],
                   progress: Optional[Callable[[dict], None]] = None, lambda1: Optional[float] = None,
                   augment: float = 0.0, absolute_eps: bool = False):
+    copies = train["features_augmented"].shape[0] if train.get("features_augmented") is not None and \
+        train["features_augmented"].ndim == 4 else 1
     mc, tc = make_configs(variant, num_vertices=ds.num_vertices, feature_dim=train["features"].shape[2],
                           num_identities=len(ds.train_subjects), feature_type=nat.NATIVE_FEATURE_TYPE,
                           fps=ex.corpus_fps(ds), epochs=epochs, seed=seed, threads=threads)
@@ -90,6 +92,7 @@ def train_variant(variant: str, seed: int, ds: vocaset.VocaSet, train: dict, val
     if lambda1 is not None:
         tc.lambda1 = lambda1
     tc.augment_probability = augment if "features_augmented" in train else 0.0
+    tc.augment_copies = copies
     tc.adam_eps_relative = not absolute_eps
     if constraint and tc.constraint in (nat.Constraint.HSIC, nat.Constraint.NORMALIZED_HSIC):
         tc.constraint = nat.parse_constraint(constraint)
@@ -236,8 +239,9 @@ def run(args) -> int:
     _say(f"ablation: data loaded in {time.perf_counter() - t0:.1f} s ({len(train['features'])} training frames)")
     aug_s = 0.0
     if args.augment > 0:
-        aug_s = ex.add_augmentation(ds, train, tinfo, "native", args.augment, seed=seeds[0])
-        _say(f"ablation: noise augmentation (p = {args.augment}) in {aug_s:.1f} s")
+        aug_s = ex.add_augmentation(ds, train, tinfo, "native", args.augment, seed=seeds[0],
+                                    copies=args.augment_copies)
+        _say(f"ablation: noise augmentation (p = {args.augment}, {args.augment_copies} copies) in {aug_s:.1f} s")
     geo = {}
     if any(COMPONENTS[v][0] or COMPONENTS[v][1] for v in variants):
         t1 = time.perf_counter()
@@ -364,4 +368,6 @@ def add_parser(sub) -> None:
                         "the data's scale")
     a.add_argument("--augment", type=float, default=0.5,
                    help="noise augmentation probability for every variant (gdpnet.augment; 0 = off)")
+    a.add_argument("--augment-copies", type=int, default=ex.AUGMENT_COPIES,
+                   help=f"degraded renderings of every training sentence (default {ex.AUGMENT_COPIES})")
     a.set_defaults(func=run)

@@ -1,12 +1,14 @@
 """Noise augmentation of the training audio.
 
 Real recordings carry noise, other voices and clicks; the synthetic corpus is clean. For
-every training sentence this module renders one degraded copy of its audio and computes
-its feature windows; the trainer then takes each training pair from the clean or the
-degraded windows (``TrainConfig.augment_probability``, default 0.5), so an epoch keeps its
-length and its cost.
+every training sentence this module renders K degraded copies of its audio
+(``AugmentConfig.copies``) and computes their feature windows; the trainer then takes each
+training pair from the clean windows or from one of the copies
+(``TrainConfig.augment_probability``, default 0.5), so an epoch keeps its length and its
+cost.
 
-A sentence's degradation is drawn from a generator seeded by (seed, sentence number):
+A sentence's degradation is drawn from a generator seeded by (seed, sentence number) for
+the first copy and (seed, sentence number, copy) for the others:
 
 - ``white``: Gaussian white noise, SNR uniform in ``snr_db``;
 - ``pink``: 1/f noise, same SNR range;
@@ -44,6 +46,7 @@ class AugmentConfig:
     kinds: Sequence[str] = KINDS
     warp: Tuple[float, float] = (1.0, 1.0)  # off: (0.88, 1.12) did not help (docs/evaluation.md)
     seed: int = 0
+    copies: int = 1  # degraded renderings per sentence (K); each copy takes the next kind
 
 
 def _mel(f):
@@ -87,38 +90,51 @@ def degrade(samples: np.ndarray, rate: int, kind: str, rng: np.random.Generator,
 def augmented_features(ds, sequences: Sequence[tuple], features_fn: Callable[[np.ndarray, int], np.ndarray],
                        config: AugmentConfig = AugmentConfig(),
                        progress: Optional[Callable[[int, int], None]] = None) -> np.ndarray:
-    """(F, W, D) windows of degraded audio aligned with a split built by
+    """Windows of degraded audio aligned with a split built by
     ``VocaSet.build_split(..., return_info=True)``: ``sequences`` is its info['sequences']
-    ((subject, sentence, start, frames) in row order)."""
+    ((subject, sentence, start, frames) in row order). (F, W, D) for one copy, else
+    (K, F, W, D) for ``config.copies`` = K: copy c of a sentence uses the kind after copy
+    c - 1's (so four copies give every sentence all four kinds) and its own SNR, babble
+    sentence and noise; copy 0 is the one-copy rendering."""
     for k in config.kinds:
         if k not in KINDS:
             raise ValueError(f"unknown degradation '{k}' (expected one of {', '.join(KINDS)})")
     if not sequences:
         raise ValueError("no sequences to augment")
+    copies = int(config.copies)
+    if not 1 <= copies <= 255:
+        raise ValueError(f"augmentation copies must be 1 to 255, got {config.copies}")
     total = max(s0 + n for _, _, s0, n in sequences)
     out: Optional[np.ndarray] = None
+    done = 0
     for k, (subj, sent, s0, n) in enumerate(sequences):
-        rng = np.random.default_rng([config.seed, k])
         entry = ds.raw_audio[subj][sent]
         samples, rate = np.asarray(entry["audio"], np.float32), int(entry["sample_rate"])
-        kind = config.kinds[int(rng.integers(len(config.kinds)))]
-        other = None
-        if kind == "babble":
-            others = [i for i, s in enumerate(sequences) if s[0] != subj] or \
-                     [i for i in range(len(sequences)) if i != k] or [k]
-            o = sequences[others[int(rng.integers(len(others)))]]
-            other = np.asarray(ds.raw_audio[o[0]][o[1]]["audio"], np.float32)
-            if o[0] == subj and o[1] == sent:
-                other = other[::-1].copy()  # a one-sentence split: its reversal is the babble
-        windows = features_fn(degrade(samples, rate, kind, rng, other, config), rate)
-        alpha = float(rng.uniform(*config.warp))
-        if alpha != 1.0:
-            windows = warp_bands(windows, alpha)
-        if len(windows) < n:
-            raise ValueError(f"{subj}/{sent}: degraded audio gave {len(windows)} windows, expected {n}")
-        if out is None:
-            out = np.empty((total,) + windows.shape[1:], np.float32)
-        out[s0:s0 + n] = windows[:n]
-        if progress:
-            progress(k + 1, len(sequences))
-    return out
+        first_kind = None
+        for c in range(copies):
+            rng = np.random.default_rng([config.seed, k] if c == 0 else [config.seed, k, c])
+            drawn = int(rng.integers(len(config.kinds)))
+            if first_kind is None:
+                first_kind = drawn
+            kind = config.kinds[(first_kind + c) % len(config.kinds)]
+            other = None
+            if kind == "babble":
+                others = [i for i, s in enumerate(sequences) if s[0] != subj] or \
+                         [i for i in range(len(sequences)) if i != k] or [k]
+                o = sequences[others[int(rng.integers(len(others)))]]
+                other = np.asarray(ds.raw_audio[o[0]][o[1]]["audio"], np.float32)
+                if o[0] == subj and o[1] == sent:
+                    other = other[::-1].copy()  # a one-sentence split: its reversal is the babble
+            windows = features_fn(degrade(samples, rate, kind, rng, other, config), rate)
+            alpha = float(rng.uniform(*config.warp))
+            if alpha != 1.0:
+                windows = warp_bands(windows, alpha)
+            if len(windows) < n:
+                raise ValueError(f"{subj}/{sent}: degraded audio gave {len(windows)} windows, expected {n}")
+            if out is None:
+                out = np.empty((copies, total) + windows.shape[1:], np.float32)
+            out[c, s0:s0 + n] = windows[:n]
+            done += 1
+            if progress:
+                progress(done, len(sequences) * copies)
+    return out[0] if copies == 1 else out

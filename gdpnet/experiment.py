@@ -33,6 +33,8 @@ from .bake import MEAN_STYLE, resolve_style
 
 #: Degradations of the noise column, in order.
 NOISES = ("gaussian", "natural", "outliers")
+# Degraded renderings per training sentence for noise augmentation (gdpnet.augment).
+AUGMENT_COPIES = 1
 
 
 def corpus_fps(ds: vocaset.VocaSet) -> float:
@@ -72,8 +74,9 @@ def lip_vertices(ds: vocaset.VocaSet, lips_path: Optional[str] = None) -> np.nda
 
 
 def add_augmentation(ds: vocaset.VocaSet, train: dict, info: dict, features: str, probability: float,
-                     seed: int = 0) -> float:
-    """Adds ``features_augmented`` (gdpnet.augment) to ``train``; returns the seconds spent.
+                     seed: int = 0, copies: int = 1) -> float:
+    """Adds ``features_augmented`` (gdpnet.augment; ``copies`` degraded renderings per
+    sentence) to ``train``; returns the seconds spent.
     Off when ``probability`` is 0 or the features are DeepSpeech windows (they cannot be
     recomputed from degraded audio here). The caller sets the trainer's probability."""
     if probability <= 0:
@@ -87,11 +90,12 @@ def add_augmentation(ds: vocaset.VocaSet, train: dict, info: dict, features: str
     t0 = time.perf_counter()
 
     def progress(done, total):
-        print(f"\rtrain: noise augmentation {done}/{total} sentences", end="\n" if done == total else "",
+        print(f"\rtrain: noise augmentation {done}/{total} renderings", end="\n" if done == total else "",
               file=sys.stderr, flush=True)
 
     train["features_augmented"] = augment.augmented_features(
-        ds, info["sequences"], native_features(corpus_fps(ds)), augment.AugmentConfig(seed=seed), progress)
+        ds, info["sequences"], native_features(corpus_fps(ds)), augment.AugmentConfig(seed=seed, copies=copies),
+        progress)
     return time.perf_counter() - t0
 
 
@@ -119,12 +123,15 @@ def train_command(args) -> int:
     if args.resume:
         trainer = nat.Trainer.resume(args.resume, args.epochs)
         tc = trainer.train_config
-        aug_s = add_augmentation(ds, train, tinfo, args.features, tc.augment_probability, seed=tc.seed)
+        aug_s = add_augmentation(ds, train, tinfo, args.features, tc.augment_probability, seed=tc.seed,
+                                 copies=tc.augment_copies)
     else:
         if args.checkpoint:
             tc.checkpoint_path = args.checkpoint
-        aug_s = add_augmentation(ds, train, tinfo, args.features, args.augment, seed=tc.seed)
+        aug_s = add_augmentation(ds, train, tinfo, args.features, args.augment, seed=tc.seed,
+                                 copies=args.augment_copies)
         tc.augment_probability = float(args.augment) if "features_augmented" in train else 0.0
+        tc.augment_copies = int(args.augment_copies) if "features_augmented" in train else 1
         tc.adam_eps_relative = not args.absolute_eps
         trainer = nat.Trainer(mc, tc, ds.train_subjects)
     geo = {}
@@ -155,6 +162,7 @@ def train_command(args) -> int:
                    completed=bool(done), frames=int(len(train["features"])), load_s=round(load_s, 2),
                    train_s=round(train_s, 2), augment_s=round(aug_s, 2),
                    augment_probability=float(tc.augment_probability) if "features_augmented" in train else 0.0,
+                   augment_copies=int(tc.augment_copies) if "features_augmented" in train else 0,
                    adam_eps_relative=bool(tc.adam_eps_relative), adam_eps_effective=float(trainer.effective_adam_eps),
                    geometry=geo, history=trainer.history)
     if args.report:
@@ -319,6 +327,9 @@ def add_parsers(sub) -> None:
     t.add_argument("--augment", type=float, default=0.5,
                    help="probability that a training pair sees a noisy copy of its audio (gdpnet.augment; "
                         "default 0.5, 0 = off)")
+    t.add_argument("--augment-copies", type=int, default=AUGMENT_COPIES,
+                   help=f"degraded renderings of every training sentence (default {AUGMENT_COPIES}; each "
+                        "costs about 5 s and 210 MB at VOCASET size)")
     t.set_defaults(func=train_command)
 
     e = sub.add_parser("eval", help="mean vertex error and LVE of a model on a split")

@@ -54,6 +54,40 @@ def test_augmented_features_align_with_the_split(corpus):
     assert not np.array_equal(a, augment.augmented_features(ds, info["sequences"], fn, augment.AugmentConfig(seed=6)))
 
 
+def test_several_copies_cycle_the_kinds(corpus, monkeypatch):
+    ds = vocaset.VocaSet(corpus)
+    train, info = experiment.load_split(ds, "train")
+    fn = experiment.native_features(experiment.corpus_fps(ds))
+    kinds = []
+    real = augment.degrade
+
+    def spy(samples, rate, kind, rng, other=None, config=augment.AugmentConfig()):
+        kinds.append(kind)
+        return real(samples, rate, kind, rng, other, config)
+
+    monkeypatch.setattr(augment, "degrade", spy)
+    one = augment.augmented_features(ds, info["sequences"], fn, augment.AugmentConfig(seed=5))
+    kinds.clear()
+    four = augment.augmented_features(ds, info["sequences"], fn, augment.AugmentConfig(seed=5, copies=4))
+    assert four.shape == (4,) + train["features"].shape and np.isfinite(four).all()
+    assert np.array_equal(four[0], one), "copy 0 must be the one-copy rendering"
+    for k in range(len(info["sequences"])):  # each sentence gets all four kinds, one per copy
+        assert sorted(kinds[4 * k:4 * k + 4]) == sorted(augment.KINDS)
+    for c in range(1, 4):
+        assert not np.array_equal(four[c], four[0])
+    with pytest.raises(ValueError, match="copies must be 1 to 255"):
+        augment.augmented_features(ds, info["sequences"], fn, augment.AugmentConfig(copies=0))
+
+
+def test_train_with_several_copies(corpus, tmp_path):
+    out, report = str(tmp_path / "m.safetensors"), str(tmp_path / "r.json")
+    assert cli.main(["train", "--data", corpus, "--out", out, "--variant", "a", "--epochs", "1",
+                     "--augment-copies", "2", "--report", report]) == 0
+    rep = json.load(open(report))
+    assert rep["augment_copies"] == 2 and rep["augment_probability"] == 0.5
+    assert gdpnet.Model.load(out).parameters()
+
+
 def test_train_records_the_augmentation(corpus, tmp_path):
     out, report = str(tmp_path / "m.safetensors"), str(tmp_path / "r.json")
     args = ["train", "--data", corpus, "--out", out, "--variant", "a", "--epochs", "1", "--report", report]

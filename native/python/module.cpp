@@ -111,6 +111,7 @@ struct PyData {
   CArray<int32_t> template_index, identity;
   CArray<uint8_t> sequence_start;
   bool has_rhat = false, has_starts = false, has_augmented = false;  // a default array_t is an empty array, not null
+  int copies = 1;  // degraded copies in `augmented` ((K, F, W, D); 1 for (F, W, D))
   TrainData view;
 };
 
@@ -159,7 +160,14 @@ PyData make_data(const ModelConfig& c, const py::dict& d, const char* what) {
     p.augmented = CArray<float>::ensure(fa);
     p.has_augmented = bool(p.augmented);
     if (!p.has_augmented) throw InvalidArgument(w + ": features_augmented must be a float array");
-    expect_shape(p.augmented, (w + " features_augmented").c_str(), {F, c.window, c.feature_dim});
+    if (p.augmented.ndim() == 4) {  // (K, F, W, D): K degraded copies
+      expect_shape(p.augmented, (w + " features_augmented").c_str(), {-1, F, c.window, c.feature_dim});
+      p.copies = int(p.augmented.shape(0));
+      if (p.copies < 1 || p.copies > 255)
+        throw InvalidArgument(w + ": features_augmented must hold 1 to 255 copies, got " + std::to_string(p.copies));
+    } else {
+      expect_shape(p.augmented, (w + " features_augmented").c_str(), {F, c.window, c.feature_dim});
+    }
   }
   p.view.frames = F;
   p.view.features = p.features.data();
@@ -171,6 +179,7 @@ PyData make_data(const ModelConfig& c, const py::dict& d, const char* what) {
   p.view.sequence_start = p.has_starts ? p.sequence_start.data() : nullptr;
   p.view.rhat = p.has_rhat ? p.rhat.data() : nullptr;
   p.view.features_augmented = p.has_augmented ? p.augmented.data() : nullptr;
+  p.view.augmented_copies = p.copies;
   return p;
 }
 
@@ -262,6 +271,7 @@ PYBIND11_MODULE(_native, m) {
       .def_readwrite("checkpoint_path", &TrainConfig::checkpoint_path)
       .def_readwrite("checkpoint_every_steps", &TrainConfig::checkpoint_every_steps)
       .def_readwrite("augment_probability", &TrainConfig::augment_probability)
+      .def_readwrite("augment_copies", &TrainConfig::augment_copies)
       .def("validate", &TrainConfig::validate)
       .def("to_json", [](const TrainConfig& c) { return train_config_to_json(c); })
       .def("__repr__", [](const TrainConfig& c) { return "TrainConfig(" + train_config_to_json(c) + ")"; });

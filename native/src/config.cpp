@@ -63,6 +63,7 @@ void TrainConfig::validate() const {
   require(checkpoint_every_steps >= 0, "train config: checkpoint_every_steps must be >= 0");
   require(augment_probability >= 0 && augment_probability <= 1,
           "train config: augment_probability must be in [0, 1]");
+  require(augment_copies >= 1 && augment_copies <= 255, "train config: augment_copies must be 1 to 255");
 }
 
 void apply_variant(char v, ModelConfig& m, TrainConfig& t) {

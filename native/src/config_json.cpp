@@ -130,6 +130,7 @@ std::string train_config_to_json(const TrainConfig& c) {
   j["checkpoint_path"] = c.checkpoint_path;
   j["checkpoint_every_steps"] = c.checkpoint_every_steps;
   j["augment_probability"] = c.augment_probability;
+  j["augment_copies"] = c.augment_copies;
   return j.dump();
 }
 
@@ -155,6 +156,7 @@ TrainConfig train_config_from_json(const std::string& text, const std::string& w
   field(j, "checkpoint_path", c.checkpoint_path, what, seen);
   field(j, "checkpoint_every_steps", c.checkpoint_every_steps, what, seen);
   field(j, "augment_probability", c.augment_probability, what, seen);  // absent in older files
+  field(j, "augment_copies", c.augment_copies, what, seen);            // absent before session 5
   no_unknown(j, seen, what);
   try {
     c.constraint = parse_constraint(constraint);

@@ -144,8 +144,17 @@ void Trainer::validate_data(const TrainData& d, const char* what, bool need_rhat
   int64_t bad = first_bad(d.frames, [&](int64_t i) { return !finite_row(d.features + i * fw, fw); });
   require(bad < 0, w + ": features of frame " + std::to_string(bad) + " contain NaN or Inf");
   if (d.features_augmented) {
-    bad = first_bad(d.frames, [&](int64_t i) { return !finite_row(d.features_augmented + i * fw, fw); });
-    require(bad < 0, w + ": augmented features of frame " + std::to_string(bad) + " contain NaN or Inf");
+    require(d.augmented_copies == tc_.augment_copies,
+            w + ": features_augmented holds " + std::to_string(d.augmented_copies) +
+                " degraded cop" + (d.augmented_copies == 1 ? "y" : "ies") + ", the train config asks for " +
+                std::to_string(tc_.augment_copies) + " (TrainConfig::augment_copies)");
+    for (int k = 0; k < d.augmented_copies; ++k) {
+      const float* copy = d.features_augmented + int64_t(k) * d.frames * fw;
+      bad = first_bad(d.frames, [&](int64_t i) { return !finite_row(copy + i * fw, fw); });
+      require(bad < 0, w + ": augmented features of frame " + std::to_string(bad) +
+                           (d.augmented_copies > 1 ? " (copy " + std::to_string(k) + ")" : std::string()) +
+                           " contain NaN or Inf");
+    }
   }
   bad = first_bad(d.frames, [&](int64_t i) { return !finite_row(d.vertices + i * m, m); });
   require(bad < 0, w + ": vertices of frame " + std::to_string(bad) + " contain NaN or Inf");
@@ -289,7 +298,8 @@ void Trainer::gather(const TrainData& d, const std::vector<int64_t>& frame, cons
 #pragma omp parallel for schedule(dynamic, 4) if (int64_t(B) * m > 65536)
   for (int r = 0; r < B; ++r) {
     const int64_t f = frame[size_t(r)];
-    const float* windows = source[size_t(r)] ? d.features_augmented : d.features;
+    const float* windows =
+        source[size_t(r)] ? d.features_augmented + int64_t(source[size_t(r)] - 1) * d.frames * fw : d.features;
     std::memcpy(feat.data() + r * fw, windows + f * fw, sizeof(float) * size_t(fw));
     style[size_t(r) * S + size_t(d.identity[f])] = 1.f;
     const float* y = d.vertices + f * m;
@@ -320,7 +330,9 @@ LossTerms Trainer::step(const TrainData& d, const int64_t* current, int P) {
     for (int p = 0; p < P; ++p) {
       const uint64_t h = splitmix64(step_key ^ uint64_t(current[p]));
       const bool aug = double(h >> 11) * 0x1.0p-53 < double(tc_.augment_probability);
-      source[size_t(p)] = source[size_t(P + p)] = aug ? 1 : 0;
+      // One copy draws nothing more, so K = 1 keeps the single-copy runs' batches.
+      const int copy = d.augmented_copies > 1 ? int(splitmix64(h) % uint64_t(d.augmented_copies)) : 0;
+      source[size_t(p)] = source[size_t(P + p)] = aug ? uint8_t(1 + copy) : 0;
     }
   }
   gather(d, frame, source, s.features, s.style, s.residual, need_rhat ? &s.rhat : nullptr);

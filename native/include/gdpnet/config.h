@@ -69,6 +69,9 @@ struct TrainConfig {
   /// Probability that a training pair takes its windows from TrainData::features_augmented
   /// (when given): seeded by (seed, step, frame), so runs repeat exactly.
   float augment_probability = 0.5f;
+  /// Degraded copies per sentence that the training data must hold
+  /// (TrainData::augmented_copies); each augmented pair picks one uniformly.
+  int augment_copies = 1;
   void validate() const;
 };
 

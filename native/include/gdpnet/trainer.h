@@ -25,9 +25,12 @@ struct TrainData {
   const int32_t* identity = nullptr;      ///< (F) one-hot conditioning index, in [0, S)
   const uint8_t* sequence_start = nullptr;  ///< (F) 1 where a sequence begins (frame 0 always)
   const float* rhat = nullptr;            ///< (F, latent) geometry latents, or null
-  /// (F, W, D) the same windows computed from degraded audio (noise augmentation), or
-  /// null. Training draws each pair from here with TrainConfig::augment_probability.
+  /// (K, F, W, D) the same windows computed from K degraded renderings of the audio
+  /// (noise augmentation), or null. Training draws each pair from one of the K copies
+  /// with TrainConfig::augment_probability (the copy uniformly, both frames of the pair
+  /// from the same copy).
   const float* features_augmented = nullptr;
+  int augmented_copies = 1;               ///< K, the copies in features_augmented
 };
 
 /// Reported to the progress callback every TrainConfig::progress_every steps and at
@@ -102,7 +105,7 @@ class Trainer {
   void validate_data(const TrainData& d, const char* what, bool need_rhat) const;
   /// Copies the rows of `frames` (2P) into batch buffers: features, one-hot style,
   /// template - y residual, and r_hat when `rhat` is not null.
-  /// `source` (2P): 1 where the row is taken from features_augmented.
+  /// `source` (2P): 0 for the clean windows, k >= 1 for copy k - 1 of features_augmented.
   void gather(const TrainData& d, const std::vector<int64_t>& frames, const std::vector<uint8_t>& source,
               AVec<float>& features, AVec<float>& style, AVec<float>& residual, AVec<float>* rhat) const;
   void adam_update();
