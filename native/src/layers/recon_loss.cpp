@@ -21,23 +21,17 @@ ReconLoss recon_loss_forward_backward(int pairs, int64_t m, int num_vertices, do
     // (one accumulator is a serial dependency chain); lanes are added in a fixed order.
     constexpr int kLanes = 16;
     double sp[kLanes] = {}, sv[kLanes] = {};
-    const int64_t body = m / kLanes * kLanes;
-    for (int64_t j0 = 0; j0 < body; j0 += kLanes)
-      for (int l = 0; l < kLanes; ++l) {
-        const int64_t j = j0 + l;
-        const T a = ep[j], c = ec[j], v = c - a;
-        sp[l] += double(a) * a + double(c) * c;
-        sv[l] += double(v) * v;
-        ep[j] = gp * a - gv * v;
-        ec[j] = gp * c + gv * v;
-      }
-    for (int64_t j = body; j < m; ++j) {
+    auto element = [&](int64_t j, int l) {  // loss terms into lane l, gradient in place
       const T a = ep[j], c = ec[j], v = c - a;
-      sp[0] += double(a) * a + double(c) * c;
-      sv[0] += double(v) * v;
+      sp[l] += double(a) * a + double(c) * c;
+      sv[l] += double(v) * v;
       ep[j] = gp * a - gv * v;
       ec[j] = gp * c + gv * v;
-    }
+    };
+    const int64_t body = m / kLanes * kLanes;
+    for (int64_t j0 = 0; j0 < body; j0 += kLanes)
+      for (int l = 0; l < kLanes; ++l) element(j0 + l, l);
+    for (int64_t j = body; j < m; ++j) element(j, 0);
     double tp = 0, tv = 0;
     for (int l = 0; l < kLanes; ++l) {
       tp += sp[l];
