@@ -7,6 +7,10 @@ adds the command line (``python3 -m gdpnet``) and small Python helpers.
     model = gdpnet.Model.load("model.safetensors")
     verts = model.predict(features, template, style="FaceTalk_170728_03272_TA")
 """
+from ._cpu import check_before_import as _check_cpu
+
+_check_cpu()  # before loading the module: a CPU without its instructions would get SIGILL
+
 try:
     from ._native import (  # noqa: F401
         MODEL_FORMAT_VERSION,

@@ -162,29 +162,92 @@ def _child_vocaset_epoch(args) -> list[dict]:
     ]
 
 
+def _portable_site(args) -> str | None:
+    """The folder of the portable module to compare with, or None."""
+    if args.no_portable:
+        return None
+    if args.portable:
+        return args.portable
+    repo = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    site = os.path.join(repo, "build", "portable", "site")
+    return site if os.path.isdir(os.path.join(site, "gdpnet")) else None
+
+
+def _run_child(args, part, pythonpath, cwd=None) -> list[dict]:
+    cmd = [sys.executable, "-m", "gdpnet", "bench", "--only", part, "--repeats", str(args.repeats),
+           "--frames", str(args.frames), "--vertices", str(args.vertices),
+           "--threads", str(args.threads)]
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join(p for p in (pythonpath, env.get("PYTHONPATH", "")) if p)
+    out = subprocess.run(cmd, capture_output=True, text=True, env=env, cwd=cwd)
+    if out.returncode != 0:
+        raise RuntimeError(f"bench --only {part} failed (exit {out.returncode}):\n{out.stderr}")
+    return [json.loads(line) for line in out.stdout.splitlines() if line.strip()]
+
+
+def _module_row(args) -> dict:
+    from . import _native
+
+    return {"name": "build", "value": _native.build_info["target"], "unit": "",
+            **{k: v for k, v in _native.build_info.items() if k != "target"},
+            "module": _native.__file__}
+
+
 def main(args) -> int:
     if args.only:
         child = {"infer": _child_infer, "train": _child_train, "vocaset": _child_vocaset_epoch}
         rows = child[args.only](args)
+        if args.only == "infer":
+            rows.append(_module_row(args))
         for r in rows:
             print(json.dumps(r))
         return 0
+    pkg_root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    portable = _portable_site(args)
     rows = []
-    for part in ("infer", "train") + (("vocaset",) if args.vocaset_epoch else ()):
-        cmd = [sys.executable, "-m", "gdpnet", "bench", "--only", part, "--repeats", str(args.repeats),
-               "--frames", str(args.frames), "--vertices", str(args.vertices),
-               "--threads", str(args.threads)]
-        env = dict(os.environ)
-        pkg_root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-        env["PYTHONPATH"] = pkg_root + os.pathsep + env.get("PYTHONPATH", "")
-        out = subprocess.run(cmd, capture_output=True, text=True, env=env)
-        if out.returncode != 0:
-            print(out.stderr, file=sys.stderr)
-            return out.returncode
-        rows += [json.loads(line) for line in out.stdout.splitlines() if line.strip()]
+    try:
+        if portable is None:
+            infer = [_run_child(args, "infer", pkg_root)]
+        else:
+            # This build and the portable one, alternating, so that both see the same machine
+            # (its speed drifts); each figure is then the median over the rounds.
+            infer = []
+            for _ in range(max(1, args.rounds)):
+                infer.append(_run_child(args, "infer", pkg_root))
+                # from a folder without a gdpnet/ of its own, so that only `portable` is seen
+                infer.append(_run_child(args, "infer", os.path.abspath(portable), cwd=portable))
+        rows += _merge_rounds(infer)
+        for part in ("train",) + (("vocaset",) if args.vocaset_epoch else ()):
+            rows += _run_child(args, part, pkg_root)
+    except RuntimeError as exc:
+        print(exc, file=sys.stderr)
+        return 1
     for r in rows:
         if args.json:
             print(json.dumps(r), flush=True)
         else:
-            print(f"{r['name']:<28} {r['value']:>12} {r['unit']}")
+            build = f" [{r['build']}]" if "build" in r else ""
+            print(f"{r['name'] + build:<44} {r['value']:>12} {r['unit']}")
     return 0
+
+
+def _merge_rounds(runs: list[list[dict]]) -> list[dict]:
+    """One row per (figure, build): the median value over the rounds, labelled with the
+    build's target ("native" or the portable level) and instruction set."""
+    groups: dict[tuple, list[dict]] = {}
+    for rows in runs:
+        build = next((r for r in rows if r["name"] == "build"), {"value": "unknown", "isa": "?"})
+        label = build["value"] if build["value"] == "native" else f"portable {build['isa']}"
+        for r in rows:
+            if r["name"] == "build":
+                continue
+            groups.setdefault((r["name"], label), []).append(dict(r, build=label, isa=build["isa"],
+                                                                   compiler=build.get("compiler")))
+    out = []
+    for (_, _), rs in groups.items():
+        r = dict(rs[0])
+        r["value"] = round(float(np.median([x["value"] for x in rs])), 3)
+        if len(rs) > 1:
+            r["rounds"] = [x["value"] for x in rs]
+        out.append(r)
+    return out

@@ -22,6 +22,12 @@ def _cmd_info(args) -> int:
     return 0
 
 
+def _cmd_check(args) -> int:
+    from . import check
+
+    return check.main(["--json"] if args.json else [])
+
+
 def _cmd_features(args) -> int:
     import numpy as np
 
@@ -135,6 +141,13 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--threads", type=int, default=0, help="threads (0 = all cores)")
     b.add_argument("--vocaset-epoch", action="store_true",
                    help="also time one real epoch on a VOCASET-sized set (needs about 6 GB RAM, ~1 min)")
+    b.add_argument("--portable", metavar="DIR",
+                   help="also time inference with the portable module unpacked in DIR (a folder "
+                        "holding gdpnet/ and gdpnet.libs/; default build/portable/site when it "
+                        "exists), interleaved with this build's runs")
+    b.add_argument("--no-portable", action="store_true", help="skip the portable module's runs")
+    b.add_argument("--rounds", type=int, default=3,
+                   help="interleaved rounds of the inference figures when comparing builds")
     b.add_argument("--only", choices=["infer", "train", "vocaset"], help=argparse.SUPPRESS)
     b.set_defaults(func=_cmd_bench)
 
@@ -193,6 +206,11 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--rate", type=int, default=160, help="words per minute")
     sp.add_argument("--pitch", type=int, default=50, help="0-99")
     sp.set_defaults(func=_cmd_speak)
+
+    ck = sub.add_parser("check", help="check that this machine runs GDPnet (CPU, glibc, the native "
+                        "module, a small prediction, audio and mesh I/O)")
+    ck.add_argument("--json", action="store_true", help="one JSON object instead of lines")
+    ck.set_defaults(func=_cmd_check)
 
     i = sub.add_parser("info", help="print a model file's configuration and metadata")
     i.add_argument("model", help="model file (.safetensors)")
