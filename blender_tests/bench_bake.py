@@ -1,12 +1,13 @@
 """Benchmark of the Blender bake (not a test): speed and peak memory.
 
     PYTHONPATH=. blender -b --factory-startup -P blender_tests/bench_bake.py -- [--json] [--repeats 5]
+    PYTHONPATH=. <python with bpy> blender_tests/bench_bake.py [--json] [--repeats 5]
 
 Cases (scene at 60 fps, the model's rate, so scene frames = predicted frames):
   per-frame mode, 600 frames; basis mode, 600 frames; basis mode, 36,000 frames (10 min).
-Each case runs in its own Blender child process (``bpy.app.binary_path``), which bakes
-``--repeats`` times onto a fresh FLAME-sized head (5023 vertices; a re-bake replaces the
-previous one) and reports the median time of the whole call gdpnet_blender.bake (prediction
+Each case runs in its own Blender child process (``bpy.app.binary_path``, or the same
+Python where bpy is a module), which bakes ``--repeats`` times onto a fresh FLAME-sized
+head (5023 vertices; a re-bake replaces the previous one) and reports the median time of the whole call gdpnet_blender.bake (prediction
 included) and of its writing part alone, plus the child's peak resident memory (VmHWM,
 Blender itself included; a bare Blender's is reported as "blender_idle_peak").
 The model has random weights (speed does not depend on them); the input is random native
@@ -86,7 +87,10 @@ def child(case, folder, repeats):
 
 
 def main():
-    argv = sys.argv[sys.argv.index("--") + 1:] if "--" in sys.argv else []
+    if "--" in sys.argv:
+        argv = sys.argv[sys.argv.index("--") + 1:]
+    else:
+        argv = [] if bpy.app.binary_path else sys.argv[1:]
     p = argparse.ArgumentParser(prog="bench_bake.py")
     p.add_argument("--json", action="store_true", help="JSON lines")
     p.add_argument("--repeats", type=int, default=5)
@@ -103,9 +107,12 @@ def main():
         make_inputs(folder)
         for case in ["idle"] + list(CASES):
             reps = 3 if case == "basis_36000" else a.repeats
-            r = subprocess.run([bpy.app.binary_path, "-b", "--factory-startup", "--python-exit-code", "1", "-P",
-                                os.path.abspath(__file__), "--", "--child", case, "--dir", folder,
-                                "--repeats", str(reps)], capture_output=True, text=True, env=os.environ)
+            if bpy.app.binary_path:  # the Blender program
+                cmd = [bpy.app.binary_path, "-b", "--factory-startup", "--python-exit-code", "1", "-P"]
+            else:  # a Python with the bpy module
+                cmd = [sys.executable]
+            r = subprocess.run(cmd + [os.path.abspath(__file__), "--", "--child", case, "--dir", folder,
+                                      "--repeats", str(reps)], capture_output=True, text=True, env=os.environ)
             line = next((ln for ln in r.stdout.splitlines() if ln.startswith("BENCH ")), None)
             if r.returncode != 0 or line is None:
                 print(f"bench_bake: {case} failed\n{r.stdout[-2000:]}\n{r.stderr[-2000:]}", file=sys.stderr)

@@ -1,9 +1,12 @@
-"""Shared pieces of the Blender tests (imported inside Blender).
+"""Shared pieces of the Blender tests (imported inside Blender, or in a Python with bpy).
 
-Each test script runs in ``blender -b --factory-startup --python-exit-code 1 -P script --
---fixtures DIR [...]`` (see CMakeLists.txt); DIR is written by make_fixtures.py. ``main``
-runs the script's ``test_*`` functions, each on a fresh empty scene, prints one line per
-test and exits 1 if any failed.
+Each test script runs either in Blender,
+``blender -b --factory-startup --python-exit-code 1 -P script -- --fixtures DIR [...]``,
+or in a Python where ``import bpy`` works (PyPI's bpy, scripts/bpy_envs.sh),
+``python script [--] --fixtures DIR [...]`` (see CMakeLists.txt); DIR is written by
+make_fixtures.py. ``main`` runs the script's ``test_*`` functions, each on a fresh empty
+scene, prints one line per test and exits 1 if any failed. Version differences of the
+Blender API go through the add-on's own helpers (gdpnet_blender._compat, ``compat`` here).
 """
 import argparse
 import json
@@ -21,13 +24,26 @@ if os.path.join(REPO, "addon") not in sys.path:
 import gdpnet  # noqa: E402  (PYTHONPATH=<repo>, set by CTest)
 import gdpnet_blender  # noqa: E402
 from gdpnet import bake as core  # noqa: E402
+from gdpnet_blender import _compat as compat  # noqa: E402
 
 TOL = 1e-5  # metres: SPEC 6, every integer frame
 RATES = [(24, 1.0), (25, 1.0), (30, 1.001), (30, 1.0), (50, 1.0), (60, 1.0)]
 
 
+def script_args():
+    """The script's arguments: after ``--`` (Blender: required; a plain Python: optional)."""
+    if "--" in sys.argv:
+        return sys.argv[sys.argv.index("--") + 1:]
+    return [] if bpy.app.binary_path else sys.argv[1:]
+
+
+def describe():
+    """Which Blender runs the tests: 'Blender 4.5.1 (bpy module)' or '... (program)'."""
+    return f"Blender {bpy.app.version_string} ({'program' if bpy.app.binary_path else 'bpy module'})"
+
+
 def parse_args(extra=None):
-    argv = sys.argv[sys.argv.index("--") + 1:] if "--" in sys.argv else []
+    argv = script_args()
     p = argparse.ArgumentParser()
     p.add_argument("--fixtures", required=True)
     for args, kw in (extra or []):
@@ -113,11 +129,17 @@ def key_data(kb):
 
 def _fcurves(action):
     out = []
-    for fc in action.fcurves:
+    for fc in compat.fcurves(action):
         co = np.empty(len(fc.keyframe_points) * 2, np.float32)
         fc.keyframe_points.foreach_get("co", co)
         out.append((fc.data_path, fc.array_index, co.tobytes()))
     return out
+
+
+def _slot(user):
+    """The identifier of the action slot an AnimData or NLA strip uses (None: no slots)."""
+    slot = getattr(user, "action_slot", None)
+    return slot.identifier if slot is not None else None
 
 
 def snapshot(ignore_prefix=None, frame=1):
@@ -131,9 +153,12 @@ def snapshot(ignore_prefix=None, frame=1):
     s = {"actions": {}, "objects": {}, "strips": [], "scenes": {}}
     for a in bpy.data.actions:
         if keep(a.name):
-            s["actions"][a.name] = (a.id_root, _fcurves(a), a.users)
+            s["actions"][a.name] = (compat.id_types(a), _fcurves(a), a.users)
     for o in bpy.data.objects:
         d = {"action": o.animation_data.action.name if o.animation_data and o.animation_data.action else None}
+        if o.animation_data is not None and hasattr(o.animation_data, "action_slot"):
+            slot = o.animation_data.action_slot
+            d["slot"] = slot.identifier if slot is not None else None
         if o.type == "MESH":
             co = np.empty(len(o.data.vertices) * 3, np.float32)
             o.data.vertices.foreach_get("co", co)
@@ -147,8 +172,10 @@ def snapshot(ignore_prefix=None, frame=1):
                 ad = key.animation_data
                 if ad is not None:
                     d["key_action"] = ad.action.name if ad.action else None
-                    d["key_tracks"] = [(t.name, [(st.name, st.action.name if st.action else None,
-                                                  st.frame_start, st.frame_end) for st in t.strips])
+                    d["key_slot"] = _slot(ad)
+                    d["key_tracks"] = [(t.name, t.mute, [(st.name, st.action.name if st.action else None,
+                                                          _slot(st), st.frame_start, st.frame_end)
+                                                         for st in t.strips])
                                        for t in ad.nla_tracks if keep(t.name)]
             else:
                 d["keys"] = None
@@ -158,7 +185,7 @@ def snapshot(ignore_prefix=None, frame=1):
         se = sc.sequence_editor
         if se is not None:
             s["strips"] += [(sc.name, st.name, st.channel, st.frame_start, getattr(st, "sound", None)
-                             and st.sound.filepath) for st in se.sequences_all if keep(st.name)]
+                             and st.sound.filepath) for st in compat.strips_all(sc) if keep(st.name)]
     return s
 
 
@@ -218,5 +245,5 @@ def main(namespace):
         except Exception:  # noqa: BLE001 - report every failing test, then fail the run
             failed += 1
             print(f"FAIL {name}\n{traceback.format_exc()}", flush=True)
-    print(json.dumps({"tests": len(tests), "failed": failed}))
+    print(json.dumps({"tests": len(tests), "failed": failed, "blender": describe()}))
     sys.exit(1 if failed or not tests else 0)

@@ -39,10 +39,15 @@ def _check_rate(fps, base):
     h.check(err <= h.TOL, f"{fps}/{base} fps: max error {err:.3g} m at frame {at}")
     moved = float(np.abs(ref - head).max())
     h.check(moved > 1e-3, f"the prediction hardly moves ({moved}): the test would not see a wrong bake")
-    # The sound strip starts at the bake's start frame.
-    strips = [s for s in scene.sequence_editor.sequences_all if s.name.startswith("gdpnet:")]
-    h.check(len(strips) == 1 and strips[0].frame_start == start,
-            f"sound strips {[(s.name, s.frame_start) for s in strips]}, start {start}")
+    # The sound strip starts at the bake's start frame (a Blender without audio has none and
+    # the record says so).
+    strips = [s for s in h.compat.strips_all(scene) if s.name.startswith("gdpnet:")]
+    if h.compat.has_audio():
+        h.check(len(strips) == 1 and strips[0].frame_start == start and rec["strip"] is not None,
+                f"sound strips {[(s.name, s.frame_start) for s in strips]}, start {start}")
+    else:
+        h.check(strips == [] and rec["strip"] is None and any("without audio" in w for w in rec["warnings"]),
+                f"no audio: strips {[s.name for s in strips]}, warnings {rec['warnings']}")
     return obj, rec, start, ref
 
 
@@ -54,12 +59,21 @@ def _check_layout(obj, rec, start):
     h.check(key.animation_data.action is None, "the bake must not take the active action slot")
     track = key.animation_data.nla_tracks[rec["track"]]
     h.check(track.strips[0].action == action, "the NLA strip plays another action")
-    for fc in action.fcurves:
+    h.check(h.compat.id_types(action) == ("KEY",), f"the action is for {h.compat.id_types(action)}, not the Key")
+    if h.compat.is_layered(action):  # one slot for the Key, and the NLA strip plays through it
+        slot = action.slots[0]
+        h.check(track.strips[0].action_slot == slot, "the NLA strip plays no slot of the action")
+        h.check(len(action.layers) == 1 and len(action.layers[0].strips) == 1, "one layer, one keyframe strip")
+    fcurves = h.compat.fcurves(action)
+    h.check([fc.data_path for fc in fcurves] == [f'key_blocks["{n}"].value' for n in rec["keys"]],
+            "one F-curve per key, in the record's order")
+    for fc in fcurves:
         h.check(all(kp.interpolation == "LINEAR" for kp in fc.keyframe_points), f"{fc.data_path}: not linear")
+        h.check(fc.group is not None and fc.group.name == "GDPnet", f"{fc.data_path}: not in the GDPnet group")
     if ARGS.mode == "basis":
         model = h.gdpnet.Model.load(FX.model)
         h.check(len(ours) == model.config.num_coeffs + 1, f"{len(ours)} keys for {model.config.num_coeffs} columns")
-        for fc in action.fcurves[1:]:
+        for fc in fcurves[1:]:
             co = np.empty(2 * len(fc.keyframe_points), np.float32)
             fc.keyframe_points.foreach_get("co", co)
             h.check(len(co) // 2 == rec["frames"], "one key per frame")

@@ -1,18 +1,23 @@
-"""The headless and batch commands, run as Blender subprocesses (driver: /usr/bin/python3).
+"""The headless and batch commands, run as subprocesses (driver: /usr/bin/python3).
 
     PYTHONPATH=. /usr/bin/python3 blender_tests/test_headless.py --fixtures DIR [--blender blender]
+    PYTHONPATH=. /usr/bin/python3 blender_tests/test_headless.py --fixtures DIR --bpy-python VENV/bin/python
 
-Checks exit codes, messages (no tracebacks for refused inputs), the files written, and
-that a saved .blend reopened with --factory-startup, where neither gdpnet nor the add-on
-can be imported, still animates exactly as predicted.
+The command runs in the Blender program (``blender -b [scene.blend] -P scripts/bake.py -- ...``)
+or, with --bpy-python, in a Python with the bpy module (``python scripts/bake.py -- ...``,
+the scene to start from given by ``--scene``). Checks exit codes, messages (no tracebacks
+for refused inputs), the files written, and that a saved .blend reopened where neither
+gdpnet nor the add-on can be imported still animates exactly as predicted.
 """
 import argparse
 import json
 import os
+import shutil
 import struct
 import subprocess
 import sys
 import tempfile
+import time
 import traceback
 
 import numpy as np
@@ -25,18 +30,28 @@ REPO = os.path.dirname(HERE)
 BAKE = os.path.join(REPO, "scripts", "bake.py")
 
 
-def blender(args, env_extra=None, repo_on_path=True, timeout=240):
+def run_script(script, args, blend=None, repo_on_path=True, timeout=240):
+    """Runs ``script -- args`` in Blender (opening ``blend`` first) or, with --bpy-python,
+    in that Python (``blend`` then goes to the script's own option, see the callers)."""
     env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
     if repo_on_path:
         env["PYTHONPATH"] = REPO
-    env.update(env_extra or {})
-    return subprocess.run([ARGS.blender, "-b", "--factory-startup", *args], capture_output=True, text=True,
-                          env=env, timeout=timeout)
+    if ARGS.bpy_python:
+        # no --factory-startup in the module: a user folder of its own keeps it factory-fresh
+        env["BLENDER_USER_RESOURCES"] = USER_RESOURCES
+        cmd = [ARGS.bpy_python, script, "--", *args]
+    else:
+        cmd = [ARGS.blender, "-b", "--factory-startup", *([blend] if blend else []), "--python-exit-code", "1",
+               "-P", script, "--", *args]
+    return subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=timeout)
 
 
 def bake_cmd(*args, scene=None, **kw):
-    pre = [scene] if scene else []
-    return blender(pre + ["--python-exit-code", "1", "-P", BAKE, "--", *args], **kw)
+    """The headless command; ``scene``: the .blend to start from (Blender: opened on its
+    command line, as documented; the bpy module: ``--scene``)."""
+    if scene and ARGS.bpy_python:
+        return run_script(BAKE, ["--scene", scene, *args], **kw)
+    return run_script(BAKE, list(args), blend=scene, **kw)
 
 
 def check(cond, msg, r=None):
@@ -61,9 +76,24 @@ def expected(audio, rate, template, style=None):
 def check_saved(blend, obj, ref, start, tmp):
     exp = os.path.join(tmp, "expected.npy")
     np.save(exp, ref)
-    r = blender([blend, "--python-exit-code", "1", "-P", os.path.join(HERE, "check_saved.py"), "--",
-                 "--object", obj, "--expected", exp, "--start", str(start)], repo_on_path=False)
+    args = ["--object", obj, "--expected", exp, "--start", str(start)]
+    if ARGS.bpy_python:
+        args = ["--blend", blend] + args
+    r = run_script(os.path.join(HERE, "check_saved.py"), args, blend=blend, repo_on_path=False)
     check(r.returncode == 0 and "check_saved:" in r.stdout, f"reopened {blend} does not animate", r)
+
+
+def what_blender():
+    """The version and Alembic support of the Blender that runs the command."""
+    with tempfile.TemporaryDirectory(prefix="gdpnet_probe_") as tmp:
+        probe = os.path.join(tmp, "probe.py")
+        with open(probe, "w") as f:
+            f.write("import bpy, json\nprint('PROBE' + json.dumps({'version': bpy.app.version_string, "
+                    "'alembic': bool(bpy.app.build_options.alembic)}))\n")
+        r = run_script(probe, [], repo_on_path=False)
+    line = next((ln for ln in r.stdout.splitlines() if ln.startswith("PROBE")), None)
+    check(r.returncode == 0 and line is not None, "cannot start Blender", r)
+    return json.loads(line[5:])
 
 
 def test_single_clip_with_preview_and_reopen(tmp):
@@ -74,7 +104,13 @@ def test_single_clip_with_preview_and_reopen(tmp):
     check(r.returncode == 0, "single bake failed", r)
     check(os.path.isfile(out) and f"{out}: " in r.stdout and "from frame 12" in r.stdout, "no .blend / summary", r)
     check(png_size(png) == (96, 96), f"contact sheet of 2 x 2 frames of 48 px: {png_size(png)}")
-    check("Alembic skipped" in r.stderr, "no Alembic warning", r)
+    abc = os.path.join(tmp, "x.abc")
+    if BUILD["alembic"]:
+        with open(abc, "rb") as f:
+            check(f.read(5) == b"Ogawa", f"{abc} is not an Alembic (Ogawa) archive", r)
+        check("Alembic skipped" not in r.stderr, "Alembic skipped by a Blender that has it", r)
+    else:
+        check("Alembic skipped" in r.stderr and not os.path.exists(abc), "no Alembic warning", r)
     head, _ = gdpnet.read_mesh(FX("head.ply"))
     check_saved(out, "head", expected(FX("speech.wav"), 25.0, head, "bob"), 12, tmp)
 
@@ -118,6 +154,62 @@ def test_batch_dir_and_list(tmp):
     check_saved(os.path.join(out2, "short1.blend"), "demo_head", expected(FX("short1.wav"), 50.0, head), 1, tmp)
 
 
+PIPELINE = """\
+import sys
+sys.path.insert(0, {addon!r})
+import bpy
+import gdpnet_blender
+
+args = sys.argv[sys.argv.index("--") + 1:]
+model, audio, out = args
+bpy.ops.wm.read_factory_settings(use_empty=True)
+bpy.context.scene.render.fps = 30
+gdpnet = gdpnet_blender._deps.gdpnet()
+head = gdpnet.demo_head()
+me = bpy.data.meshes.new("face")
+me.from_pydata(head["vertices"].tolist(), [], head["faces"].tolist())
+obj = bpy.data.objects.new("face", me)
+bpy.context.scene.collection.objects.link(obj)
+gdpnet_blender.register()  # left registered on purpose: the process must still exit cleanly
+rec = gdpnet_blender.bake(obj, model=model, audio=audio, style="carol", start_frame=5, mode="per-frame")
+bpy.ops.wm.save_as_mainfile(filepath=out)
+print("PIPELINE", rec["frames"], rec["start_frame"])
+"""
+
+
+def test_scripting_api_in_a_pipeline_script(tmp):
+    # the scripting call as a pipeline makes it: a script of its own (in the bpy module: a
+    # plain Python process), the add-on registered and never unregistered
+    script, out = os.path.join(tmp, "pipeline.py"), os.path.join(tmp, "pipeline.blend")
+    with open(script, "w") as f:
+        f.write(PIPELINE.format(addon=os.path.join(REPO, "addon")))
+    r = run_script(script, [FX("head.safetensors"), FX("speech.wav"), out], timeout=120)
+    ref = expected(FX("speech.wav"), 30.0, gdpnet.demo_head()["vertices"], "carol")
+    check(r.returncode == 0 and f"PIPELINE {len(ref)} 5" in r.stdout, "the pipeline script failed", r)
+    check_saved(out, "face", ref, 5, tmp)
+
+
+def test_bake_saved_by_an_older_blender_plays_and_rebakes(tmp):
+    # a .blend baked by the older Blender (--from-blender, e.g. 3.4 with its flat Actions)
+    # opened by this one (4.4+: converted to a layered Action): it plays, and a re-bake
+    # replaces the old bake entirely
+    old, new = os.path.join(tmp, "old.blend"), os.path.join(tmp, "new.blend")
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+    env["PYTHONPATH"] = REPO
+    r = subprocess.run([ARGS.from_blender, "-b", "--factory-startup", "--python-exit-code", "1", "-P", BAKE, "--",
+                        "--model", FX("head.safetensors"), "--audio", FX("short1.wav"), "--mesh", FX("head.ply"),
+                        "--out", old, "--mode", "per-frame", "--fps", "25", "--start-frame", "3"],
+                       capture_output=True, text=True, env=env, timeout=240)
+    check(r.returncode == 0, f"the bake in {ARGS.from_blender} failed", r)
+    head, _ = gdpnet.read_mesh(FX("head.ply"))
+    check_saved(old, "head", expected(FX("short1.wav"), 25.0, head), 3, tmp)
+    r = bake_cmd("--model", FX("head.safetensors"), "--audio", FX("speech.wav"), "--object", "head", "--out", new,
+                 "--style", "carol", scene=old)
+    # the scene's start, fitted to the first bake, is where the re-bake starts by default
+    check(r.returncode == 0 and "(basis, 25 fps) from frame 3" in r.stdout, "re-bake of the older file failed", r)
+    check_saved(new, "head", expected(FX("speech.wav"), 25.0, head, "carol"), 3, tmp)
+
+
 def test_refused_inputs_exit_2_with_the_message(tmp):
     out = os.path.join(tmp, "never.blend")
     base = ["--audio", FX("speech.wav"), "--out", out]
@@ -139,6 +231,12 @@ def test_refused_inputs_exit_2_with_the_message(tmp):
     check(r.returncode == 2 and "ending in .blend" in r.stderr, "--out must be a .blend", r)
     r = bake_cmd("--model", FX("head.safetensors"), "--mesh", FX("head.ply"), "--out", out)
     check(r.returncode == 2 and "no input" in r.stderr, "no input", r)
+    for scene, message in ((os.path.join(tmp, "gone.blend"), "gone.blend does not exist"),
+                           (FX("head.ply"), "head.ply cannot be opened as a .blend file")):
+        r = bake_cmd("--scene", scene, *base[:2], "--model", FX("head.safetensors"), "--mesh", FX("head.ply"),
+                     "--out", out)
+        check(r.returncode == 2 and f"gdpnet bake: error: --scene {scene}" in r.stderr and message in r.stderr
+              and "Traceback" not in r.stderr, f"--scene {scene}: expected exit 2 with {message!r}", r)
     r = bake_cmd("--audio", FX("speech.wav"), "--mesh", FX("head.ply"), "--out", out)
     check(r.returncode == 2 and "--model" in r.stderr, "argparse: --model is required", r)
     check(not os.path.exists(out), "a refused bake wrote its output")
@@ -146,12 +244,16 @@ def test_refused_inputs_exit_2_with_the_message(tmp):
 
 def main():
     tests = [(n, f) for n, f in globals().items() if n.startswith("test_") and callable(f)]
+    if not ARGS.from_blender:
+        print("SKIP test_bake_saved_by_an_older_blender_plays_and_rebakes (no --from-blender)")
+        tests = [(n, f) for n, f in tests if n != "test_bake_saved_by_an_older_blender_plays_and_rebakes"]
     failed = 0
     for name, fn in tests:
         with tempfile.TemporaryDirectory(prefix="gdpnet_headless_") as tmp:
+            t0 = time.perf_counter()
             try:
                 fn(tmp)
-                print(f"PASS {name}", flush=True)
+                print(f"PASS {name} ({time.perf_counter() - t0:.1f} s)", flush=True)
             except Exception:  # noqa: BLE001 - report each failure, then fail the run
                 failed += 1
                 print(f"FAIL {name}\n{traceback.format_exc()}", flush=True)
@@ -162,8 +264,12 @@ def main():
 if __name__ == "__main__":
     p = argparse.ArgumentParser()
     p.add_argument("--fixtures", required=True)
-    p.add_argument("--blender", default="blender")
+    p.add_argument("--blender", default="blender", help="the Blender program to run the command in")
+    p.add_argument("--bpy-python", help="run the command in this Python (with the bpy module) instead")
+    p.add_argument("--from-blender", metavar="BLENDER",
+                   help="an older Blender program: reopen and re-bake a .blend it baked")
     ARGS = p.parse_args()
+    USER_RESOURCES = tempfile.mkdtemp(prefix="gdpnet_bpy_user_")
 
     def FX(name):
         path = os.path.join(ARGS.fixtures, name)
@@ -171,4 +277,11 @@ if __name__ == "__main__":
             raise FileNotFoundError(f"fixture {path} is missing: run make_fixtures.py")
         return path
 
-    sys.exit(main())
+    try:
+        BUILD = what_blender()
+        print(f"test_headless: Blender {BUILD['version']} ({'bpy module' if ARGS.bpy_python else 'program'}), "
+              f"Alembic {'yes' if BUILD['alembic'] else 'no'}", flush=True)
+        rc = main()
+    finally:
+        shutil.rmtree(USER_RESOURCES, ignore_errors=True)
+    sys.exit(rc)

@@ -19,9 +19,14 @@ FX = h.Fixtures(h.parse_args().fixtures)
 SMILE_AT = {10: 0.0, 30: 1.0, 60: 0.25}  # the user's keyframes on their "smile" key
 
 
+BLINK = 0.4  # the user's (unanimated) value of their "blink" key
+
+
 def _user_scene():
     """A head with Basis + two user keys, a user action on the keys and on the object,
-    a user NLA track and a user sound strip."""
+    a user NLA track and (where Blender has audio) a user sound strip. From Blender 4.4
+    on, keying the object puts its slot into the Action of the shape keys (one Action,
+    two slots); before, each has its own Action."""
     scene = bpy.context.scene
     obj = h.demo_head()
     rng = np.random.default_rng(7)
@@ -31,6 +36,7 @@ def _user_scene():
         kb = obj.shape_key_add(name=name, from_mix=False)
         kb.data.foreach_set("co", rest + rng.normal(0, 2e-3, rest.shape).astype(np.float32))
         kb.slider_max = 2.0
+        kb.value = BLINK if name == "blink" else 0.0  # new keys start at 1.0 in 5.0, 0.0 before
     key = obj.data.shape_keys
     smile = key.key_blocks["smile"]
     for f, v in SMILE_AT.items():
@@ -38,39 +44,41 @@ def _user_scene():
         smile.keyframe_insert("value", frame=f)
     key.animation_data.action.name = "user shape keys"
     # a muted user NLA track with its own action on the blink key
-    blink_action = bpy.data.actions.new("user blink")
-    blink_action.id_root = "KEY"
-    fc = blink_action.fcurves.new('key_blocks["blink"].value')
+    blink_action, slot = h.compat.new_action("user blink", "KEY", key.name)
+    fc = h.compat.new_fcurve(h.compat.fcurve_owner(blink_action, slot), 'key_blocks["blink"].value')
     fc.keyframe_points.insert(1, 0.5)
     track = key.animation_data.nla_tracks.new()
     track.name = "user track"
-    track.strips.new("user strip", 1, blink_action)
+    h.compat.nla_strip(track, "user strip", 1, blink_action, slot)
     track.mute = True
     for f, x in ((1, 0.0), (40, 0.3)):
         obj.location.x = x
         obj.keyframe_insert("location", index=0, frame=f)
     obj.animation_data.action.name = "user object"
-    se = scene.sequence_editor_create()
-    se.sequences.new_sound("user music", FX.path("short1.wav"), 1, 1)
+    scene.sequence_editor_create()
+    if h.compat.has_audio():
+        h.compat.strips(scene).new_sound("user music", FX.path("short1.wav"), 1, 1)
     return obj
 
 
 def _smile(frame):
     key = bpy.data.shape_keys[0]
-    return key.animation_data.action.fcurves[0].evaluate(frame)
+    return h.compat.assigned_fcurves(key.animation_data)[0].evaluate(frame)
 
 
 def _check_prediction(obj, rec, style=None):
-    """Evaluated mesh == prediction + the user's animated smile key, at every frame."""
+    """Evaluated mesh == prediction + the user's animated smile key + their blink key at
+    its value (their blink track is muted), at every frame."""
     key = obj.data.shape_keys
     rest = h.key_data(key.key_blocks["Basis"]).reshape(-1, 3)
     smile = h.key_data(key.key_blocks["smile"]).reshape(-1, 3) - rest
+    blink = h.key_data(key.key_blocks["blink"]).reshape(-1, 3) - rest
     ref = h.expected(FX.model, rest, bpy.context.scene.render.fps / bpy.context.scene.render.fps_base,
                      style=style, audio=FX.speech)
     worst = 0.0
     for j in range(0, len(ref), 3):
         f = rec["start_frame"] + j
-        want = ref[j] + min(max(_smile(f), 0.0), 2.0) * smile
+        want = ref[j] + min(max(_smile(f), 0.0), 2.0) * smile + BLINK * blink
         worst = max(worst, float(np.abs(h.evaluated(obj, f) - want).max()))
     h.check(worst <= h.TOL, f"max error {worst:.3g} m with the user's keys animated")
 
@@ -82,7 +90,7 @@ def _ours():
     names += [t.name for k in bpy.data.shape_keys if k.animation_data for t in k.animation_data.nla_tracks
               if t.name.startswith("gdpnet:")]
     names += [s.name for sc in bpy.data.scenes if sc.sequence_editor
-              for s in sc.sequence_editor.sequences_all if s.name.startswith("gdpnet:")]
+              for s in h.compat.strips_all(sc) if s.name.startswith("gdpnet:")]
     return names
 
 
@@ -92,19 +100,23 @@ def test_bake_rebake_clear_keep_the_users_data():
     rec = h.gdpnet_blender.bake(obj, FX.model, audio=FX.speech, start_frame=10, style="bob")
     h.assert_same(before, h.snapshot(ignore_prefix="gdpnet:"), "after the bake")
     _check_prediction(obj, rec, style="bob")
-    strips = [s for s in bpy.context.scene.sequence_editor.sequences_all if s.name.startswith("gdpnet:")]
-    music = bpy.context.scene.sequence_editor.sequences_all["user music"]
-    h.check(len(strips) == 1 and strips[0].frame_start == 10 and strips[0].channel != music.channel,
-            f"sound strip {[(s.name, s.frame_start, s.channel) for s in strips]}")
+    strips = [s for s in h.compat.strips_all(bpy.context.scene) if s.name.startswith("gdpnet:")]
+    if h.compat.has_audio():
+        music = h.compat.strips_all(bpy.context.scene)["user music"]
+        h.check(len(strips) == 1 and strips[0].frame_start == 10 and strips[0].channel != music.channel,
+                f"sound strip {[(s.name, s.frame_start, s.channel) for s in strips]}")
+    else:  # a Blender without audio: no strip, and the record says why
+        h.check(strips == [] and any("without audio" in w for w in rec["warnings"]), f"{rec['warnings']}")
     # re-bake in the other mode at another frame: the first bake is gone entirely
     rec2 = h.gdpnet_blender.bake(obj, FX.model, audio=FX.speech, start_frame=20, mode="per-frame")
     h.assert_same(before, h.snapshot(ignore_prefix="gdpnet:"), "after the re-bake")
     keys = [kb.name for kb in obj.data.shape_keys.key_blocks if kb.name.startswith("gdpnet:")]
     h.check(keys == rec2["keys"] and keys[0] == "gdpnet:frame 20", f"keys after the re-bake: {keys[:3]}...")
-    h.check(sorted(_ours()) == sorted(keys + ["gdpnet:head", "gdpnet:bake", "gdpnet:audio"]),
+    strip = ["gdpnet:audio"] if h.compat.has_audio() else []
+    h.check(sorted(_ours()) == sorted(keys + ["gdpnet:head", "gdpnet:bake"] + strip),
             f"left-overs: {sorted(set(_ours()) - set(keys))}")
-    strips = [s for s in bpy.context.scene.sequence_editor.sequences_all if s.name.startswith("gdpnet:")]
-    h.check([s.frame_start for s in strips] == [20], "the old sound strip must be replaced")
+    strips = [s for s in h.compat.strips_all(bpy.context.scene) if s.name.startswith("gdpnet:")]
+    h.check([s.frame_start for s in strips] == ([20] if strip else []), "the old sound strip must be replaced")
     _check_prediction(obj, rec2)
     # and back to basis mode: the plain names come back (no ".001")
     rec3 = h.gdpnet_blender.bake(obj, FX.model, audio=FX.speech, start_frame=10, style="bob")
@@ -149,17 +161,23 @@ def test_cancel_and_failure_leave_the_previous_bake():
                      start_frame=30, mode=mode, progress=progress, cancel=cancel)
             h.assert_same(before, h.snapshot(), f"after cancelling a {mode} bake at the {when} poll")
 
-    # a failure while writing (here: the sound strip cannot be made) rolls back as well
+    # a failure while writing rolls back as well: when the NLA strip cannot be made (keys,
+    # action and track exist by then) and when the sound strip cannot be made (the last step)
     def boom(*a, **k):
-        raise RuntimeError("no sound today")
+        raise RuntimeError("this step fails today")
 
-    original = h.gdpnet_blender.baking._free_channel
-    h.gdpnet_blender.baking._free_channel = boom
-    try:
-        h.raises(RuntimeError, h.gdpnet_blender.bake, obj, FX.model, audio=FX.speech, start_frame=30)
-    finally:
-        h.gdpnet_blender.baking._free_channel = original
-    h.assert_same(before, h.snapshot(), "after a failed bake")
+    points = [(h.compat, "nla_strip")]
+    if h.compat.has_audio():
+        points.append((h.gdpnet_blender.baking, "_free_channel"))
+    for module, name in points:
+        original = getattr(module, name)
+        setattr(module, name, boom)
+        try:
+            h.raises(RuntimeError, h.gdpnet_blender.bake, obj, FX.model, audio=FX.speech, start_frame=30,
+                     match="fails today")
+        finally:
+            setattr(module, name, original)
+        h.assert_same(before, h.snapshot(), f"after a bake that failed in {name}")
 
 
 def test_operators_use_the_panel_settings():

@@ -1,9 +1,11 @@
 """Blender side of test_zip.py: installs and enables the add-on zip in the user scripts
 folder of BLENDER_USER_SCRIPTS (no PYTHONPATH: only the zip's vendored gdpnet exists),
-then bakes the demo head with the Bake operator and checks every frame.
+then bakes the demo head with the Bake operator and checks every frame. With --bundled
+(a portable build, whose libraries are in vendor/gdpnet.libs) it also checks that those
+libraries, not the system's, are the ones loaded.
 
     BLENDER_USER_SCRIPTS=DIR blender -b --factory-startup --python-exit-code 1 -P zip_check.py -- \
-        --zip gdpnet_blender.zip --model M --audio A
+        --zip gdpnet_blender.zip --model M --audio A [--bundled]
 """
 import argparse
 import os
@@ -18,6 +20,7 @@ p = argparse.ArgumentParser()
 p.add_argument("--zip", required=True)
 p.add_argument("--model", required=True)
 p.add_argument("--audio", required=True)
+p.add_argument("--bundled", action="store_true", help="the zip vendors gdpnet.libs: check they are loaded")
 args = p.parse_args(argv)
 
 bpy.ops.preferences.addon_install(filepath=args.zip, overwrite=True)
@@ -26,7 +29,16 @@ assert mod is not None, "the add-on did not enable"
 user = os.path.realpath(os.environ["BLENDER_USER_SCRIPTS"])
 assert os.path.realpath(mod.__file__).startswith(user), f"add-on loaded from {mod.__file__}"
 gdpnet = mod._deps.gdpnet()
-assert os.path.realpath(gdpnet.__file__).startswith(user), f"gdpnet loaded from {gdpnet.__file__}"
+for m in (gdpnet, gdpnet._native):
+    assert os.path.realpath(m.__file__).startswith(user), f"{m.__name__} loaded from {m.__file__}"
+libs = os.path.join(os.path.dirname(os.path.realpath(gdpnet.__file__)), os.pardir, "gdpnet.libs")
+libs = os.path.realpath(libs)
+with open("/proc/self/maps") as f:
+    mapped = sorted({ln.split()[-1] for ln in f if ".so" in ln.split()[-1]})
+bundled = [os.path.basename(p) for p in mapped if p.startswith(libs + os.sep)]
+if args.bundled:
+    assert os.path.isdir(libs), f"no {libs}"
+    assert bundled, f"none of the vendored libraries ({sorted(os.listdir(libs))}) is loaded"
 
 bpy.ops.object.select_all(action="SELECT")
 bpy.ops.object.delete()
@@ -56,4 +68,7 @@ for j in range(len(ref)):
     worst = max(worst, float(np.abs(co.reshape(-1, 3) - ref[j]).max()))
 assert worst <= 1e-5, f"max error {worst}"
 assert np.abs(ref - head["vertices"]).max() > 1e-3, "the prediction hardly moves"
-print(f"zip_check: add-on and gdpnet from {user}; {len(ref)} frames, max error {worst:.3g} m")
+info = dict(getattr(gdpnet._native, "build_info", {}))
+print(f"zip_check: Blender {bpy.app.version_string}: add-on and gdpnet from {user} (module for "
+      f"{info.get('isa', '?')}, glibc {info.get('glibc_headers', '?')}); bundled libraries loaded: "
+      f"{', '.join(bundled) or 'none (developer build)'}; {len(ref)} frames, max error {worst:.3g} m")

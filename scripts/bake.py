@@ -1,13 +1,17 @@
-"""Headless GDPnet bake from the repository (run with Blender, not python3):
+"""Headless GDPnet bake from the repository, in Blender or in a Python with the bpy module:
 
     blender -b [scene.blend] --python-exit-code 1 -P scripts/bake.py -- \
         --model M.safetensors (--audio A | --features F | --batch-dir DIR | --list FILE) \
         (--mesh head.ply | --object NAME | --demo-head) --out out.blend [options]
 
-Uses the add-on in addon/gdpnet_blender and the gdpnet package of this checkout (or the
-add-on's vendored copy); the arguments are gdpnet_blender/headless.py's (``-- --help``).
-With the add-on installed from its zip, run its own copy instead:
-``blender -b -P <scripts>/addons/gdpnet_blender/headless.py -- ...``.
+    python scripts/bake.py [--] [--scene scene.blend] --model M.safetensors ... --out out.blend
+
+The second form is for a Python where ``import bpy`` works (PyPI's ``bpy``, Blender as a
+module, e.g. the environments of scripts/bpy_envs.sh); it has no ``blender FILE`` command
+line, so ``--scene`` names the .blend to start from. Uses the add-on in addon/gdpnet_blender
+and the gdpnet package of this checkout (or the add-on's vendored copy); the arguments are
+gdpnet_blender/headless.py's (``--help``). With the add-on installed from its zip, run its
+own copy instead: ``blender -b -P <scripts>/addons/gdpnet_blender/headless.py -- ...``.
 """
 import os
 import sys

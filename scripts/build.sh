@@ -10,5 +10,9 @@ gen=()
 command -v ninja >/dev/null 2>&1 && gen=(-G Ninja)
 if [ ! -f "$BUILD_DIR/CMakeCache.txt" ]; then
   cmake -S . -B "$BUILD_DIR" "${gen[@]}" -DCMAKE_BUILD_TYPE=Release -DPython_EXECUTABLE=/usr/bin/python3
+else
+  # Configure again (seconds): the Blender tests registered depend on which bpy
+  # environments exist now (scripts/bpy_envs.sh).
+  cmake -S . -B "$BUILD_DIR" > /dev/null
 fi
 cmake --build "$BUILD_DIR" --parallel "$JOBS"

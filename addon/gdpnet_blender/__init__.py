@@ -11,6 +11,8 @@ Bake button and the headless command, see docs/blender.md):
 The maths (prediction, resampling, the layout of the keys) is gdpnet.bake, which runs
 without Blender; this package only writes Blender data.
 """
+# Licence: GPL-3.0-or-later (SPDX), as blender_manifest.toml says; the terms are in LICENSE.
+# bl_info has no licence key.
 bl_info = {
     "name": "GDPnet Lipsync",
     "author": "GDPnet for Blender",
@@ -25,10 +27,11 @@ if "baking" in locals():  # F8 / "Reload Scripts": reload the submodules in orde
     import importlib
 
     _deps = importlib.reload(_deps)  # noqa: F821
+    _compat = importlib.reload(_compat)  # noqa: F821
     baking = importlib.reload(baking)  # noqa: F821
     ui = importlib.reload(ui)  # noqa: F821
 else:
-    from . import _deps, baking, ui
+    from . import _compat, _deps, baking, ui
 
 bake = baking.bake
 clear = baking.clear
@@ -39,9 +42,37 @@ apply = baking.apply
 __all__ = ["bake", "clear", "record", "prepare", "apply", "register", "unregister"]
 
 
+_registered = False
+
+
 def register():
+    global _registered
     ui.register()
+    _registered = True
+    _unregister_at_exit()
 
 
 def unregister():
+    global _registered
     ui.unregister()
+    _registered = False
+
+
+def _unregister_if_registered():
+    if _registered:
+        unregister()
+
+
+def _unregister_at_exit():
+    """In a Python that imported the bpy module (PyPI's bpy), operators, panels or dynamic
+    enums still registered when the interpreter exits crash bpy 4.2 and hang bpy 4.5 on the
+    way out: a pipeline that registers the add-on and ends without unregistering it gets
+    it unregistered first (atexit runs it before bpy's own exit). The Blender program
+    unregisters add-ons itself."""
+    import atexit
+
+    import bpy
+
+    if not bpy.app.binary_path:
+        atexit.unregister(_unregister_if_registered)
+        atexit.register(_unregister_if_registered)

@@ -4,7 +4,8 @@ What a bake owns, and nothing else is ever changed or removed:
 
 * shape keys named ``gdpnet:...`` that it created, listed in the record;
 * one Action (``gdpnet:<object>``, custom property ``gdpnet_owner``) that holds their
-  F-curves, played by one NLA track ``gdpnet:bake`` on the shape-key datablock. The
+  F-curves (from Blender 4.4 on: in the channelbag of its one slot, for the Key; see
+  _compat), played by one NLA track ``gdpnet:bake`` on the shape-key datablock. The
   track sits above the user's tracks and the user's active action stays where it is,
   so keys the user makes on their own shape keys go into their own action;
 * the sound strip ``gdpnet:audio`` (custom property ``gdpnet_owner``);
@@ -20,10 +21,12 @@ from __future__ import annotations
 
 import json
 import math
+import threading
 
 import bpy
 import numpy as np
 
+from . import _compat
 from ._deps import core, gdpnet
 
 RECORD = "gdpnet_bake"
@@ -38,20 +41,6 @@ CHUNK = 64  # per-frame keys written per batch (progress and cancel between batc
 def scene_fps(scene) -> float:
     """The scene's frame rate, fps / fps_base (29.97... for 30 / 1.001)."""
     return scene.render.fps / scene.render.fps_base
-
-
-def _strips(scene):
-    se = scene.sequence_editor
-    if se is None:
-        return None
-    return se.strips if hasattr(se, "strips") else se.sequences
-
-
-def _strips_all(scene):
-    se = scene.sequence_editor
-    if se is None:
-        return []
-    return se.strips_all if hasattr(se, "strips_all") else se.sequences_all
 
 
 def check_object(obj):
@@ -109,12 +98,79 @@ def prepare(obj, *, model, audio=None, features=None, subject=None, sentence=Non
         threads=threads, progress=progress, cancel=cancel)
 
 
+class BackgroundPrediction:
+    """The prediction half of a bake, run in a background thread (the interactive Bake:
+    the native core releases the GIL, so Blender stays responsive). The rest shape and the
+    scene's rate are read here, on the main thread; the thread touches no Blender data.
+    Poll ``finished`` / ``fraction``, ``cancel()`` to stop, then take ``plan()`` and write it
+    with ``apply`` on the main thread."""
+
+    def __init__(self, obj, *, model, audio=None, features=None, subject=None, sentence=None,
+                 style=None, mode="basis", start_frame=None, scene=None, threads=0):
+        scene = scene or bpy.context.scene
+        check_object(obj)
+        self.object_name, self.scene_name = obj.name, scene.name
+        self.done, self.total, self.cancelled = 0, 1, False
+        self._result = None
+        kw = dict(audio=audio, features=features, subject=subject, sentence=sentence, style=style,
+                  scene_fps=scene_fps(scene),
+                  start_frame=scene.frame_start if start_frame is None else start_frame, mode=mode,
+                  threads=threads)
+        template = rest_shape(obj)
+
+        def work():
+            try:
+                self._result = ("ok", core().plan_bake(model, template, progress=self._progress,
+                                                       cancel=lambda: self.cancelled, **kw))
+            except BaseException as exc:  # handed to the main thread by plan()
+                self._result = ("error", exc)
+
+        self._thread = threading.Thread(target=work, name="gdpnet prediction", daemon=True)
+        self._thread.start()
+
+    def _progress(self, done, total):
+        self.done, self.total = done, total
+
+    @property
+    def finished(self) -> bool:
+        return not self._thread.is_alive()
+
+    @property
+    def fraction(self) -> float:
+        return self.done / max(self.total, 1)
+
+    def cancel(self):
+        """Asks the prediction to stop; plan() then raises gdpnet.Cancelled, even if the
+        prediction had already finished (nothing is to be written after a cancel)."""
+        self.cancelled = True
+
+    def wait(self, timeout=None) -> bool:
+        self._thread.join(timeout)
+        return self.finished
+
+    def stopped_by_cancel(self) -> bool:
+        """True when the prediction itself stopped on the cancel request."""
+        return self.finished and self._result is not None and self._result[0] == "error" \
+            and isinstance(self._result[1], gdpnet().Cancelled)
+
+    def plan(self):
+        """The BakePlan; raises what the prediction raised, or gdpnet.Cancelled."""
+        if not self.finished:
+            raise RuntimeError("the prediction is still running")
+        if self.cancelled:
+            raise gdpnet().Cancelled("bake cancelled")
+        kind, value = self._result
+        if kind == "error":
+            raise value
+        return value
+
+
 def _path(name: str) -> str:
     return f'key_blocks["{bpy.utils.escape_identifier(name)}"].value'
 
 
-def _fcurve(action, name, co):
-    fc = action.fcurves.new(_path(name), index=0, action_group=GROUP)
+def _fcurve(owner, name, co):
+    fc = _compat.new_fcurve(owner, _path(name), index=0, group=GROUP)
     points = fc.keyframe_points
     points.add(len(co) // 2)
     points.foreach_set("co", co)
@@ -124,7 +180,7 @@ def _fcurve(action, name, co):
 
 
 def _free_channel(scene, start, length, ignore):
-    strips = _strips(scene)
+    strips = _compat.strips(scene)
     used = {}
     for s in (strips or []):
         if s.name not in ignore:
@@ -146,7 +202,7 @@ class _Undo:
     def rollback(self):
         key = self.obj.data.shape_keys
         if self.strip is not None:
-            strips = _strips(self.scene)
+            strips = _compat.strips(self.scene)
             s = strips.get(self.strip) if strips is not None else None
             if s is not None:
                 strips.remove(s)
@@ -179,7 +235,7 @@ def _remove(obj, rec, keep_record=False):
     strip = rec.get("strip")
     if strip:
         sc = bpy.data.scenes.get(strip.get("scene", ""))
-        strips = _strips(sc) if sc is not None else None
+        strips = _compat.strips(sc) if sc is not None else None
         s = strips.get(strip.get("name", "")) if strips is not None else None
         if s is not None and s.get(OWNER) is not None:
             channel = s.channel
@@ -265,45 +321,47 @@ def apply(obj, plan, *, scene=None, add_sound=True, fit_range=False, pack_audio=
                 add_key(f"{prefix}c{k:02d}", co)
             step(n_keys)
 
-        action = bpy.data.actions.new(f"{prefix}{obj.name}")
+        # on layered Actions (4.4+) through a slot for the Key datablock
+        action, slot = _compat.new_action(f"{prefix}{obj.name}", "KEY", key.name)
         undo.action = action.name
-        action.id_root = "KEY"
         action[OWNER] = obj.name
+        curves = _compat.fcurve_owner(action, slot)
         if per_frame:
             co = np.zeros((3, 2), np.float32)
             co[:, 1] = (0.0, 1.0, 0.0)
             for j, (_, name) in enumerate(wanted):
                 co[:, 0] = frames[j] + np.array((-1.0, 0.0, 1.0))
-                _fcurve(action, name, co.reshape(-1))
+                _fcurve(curves, name, co.reshape(-1))
                 if j % CHUNK == CHUNK - 1:
                     step(CHUNK)
             step(n_keys % CHUNK)
         else:
             values = plan.key_values()
             ends = np.array([frames[0], frames[-1]])
-            _fcurve(action, wanted[0][1], core().keyframe_co(ends, np.ones(2)))
+            _fcurve(curves, wanted[0][1], core().keyframe_co(ends, np.ones(2)))
             for k, (_, name) in enumerate(wanted[1:]):
-                _fcurve(action, name, core().keyframe_co(frames, values[:, k]))
+                _fcurve(curves, name, core().keyframe_co(frames, values[:, k]))
             step(n_keys)
 
         ad = key.animation_data or key.animation_data_create()
         track = ad.nla_tracks.new()
         track.name = TRACK
         undo.track = track
-        strip = track.strips.new(TRACK, int(round(action.frame_range[0])), action)
+        strip = _compat.nla_strip(track, TRACK, round(action.frame_range[0]), action, slot)
         strip.extrapolation = "HOLD"
         strip.blend_type = "REPLACE"
 
         sound = None
-        if add_sound and plan.audio:
+        if add_sound and plan.audio and not _compat.has_audio():
+            warnings.append("no sound strip: this Blender was built without audio support (Audaspace)")
+        elif add_sound and plan.audio:
             if scene.sequence_editor is None:
                 scene.sequence_editor_create()
                 undo.sequence_editor = True
             length = int(math.ceil(plan.duration_s * scene_fps(scene)))
             ignore = {old["strip"]["name"]} if old and old.get("strip") else set()
-            sound = _strips(scene).new_sound(STRIP, plan.audio, _free_channel(scene, plan.start_frame,
-                                                                               length, ignore),
-                                             plan.start_frame)
+            free = _free_channel(scene, plan.start_frame, length, ignore)
+            sound = _compat.strips(scene).new_sound(STRIP, plan.audio, free, plan.start_frame)
             undo.strip = sound.name
             sound[OWNER] = obj.name
             if pack_audio:
@@ -322,7 +380,7 @@ def apply(obj, plan, *, scene=None, add_sound=True, fit_range=False, pack_audio=
         if made != name and key.key_blocks.get(name) is None:
             kb.name = name  # Blender renames the F-curve paths with it
         final.append(kb.name)
-    for fc, name in zip(action.fcurves, final):
+    for fc, name in zip(curves.fcurves, final):
         if fc.data_path != _path(name):
             fc.data_path = _path(name)
     action.name = f"{prefix}{obj.name}"

@@ -1,20 +1,29 @@
-"""Headless and batch bakes: ``blender -b [scene.blend] -P <this file or scripts/bake.py> -- ARGS``.
+"""Headless and batch bakes, in Blender or in a Python with the ``bpy`` module.
+
+In Blender: ``blender -b [scene.blend] --python-exit-code 1 -P <this file or scripts/bake.py> -- ARGS``.
+With PyPI's ``bpy`` (Blender as a Python module): ``python <this file or scripts/bake.py> [--] ARGS``;
+there is no ``blender scene.blend`` there, so ``--scene scene.blend`` opens the scene to start
+from (it works in Blender too).
 
 One clip:
     blender -b --python-exit-code 1 -P scripts/bake.py -- --model m.safetensors \\
         --audio line.wav --mesh head.ply --out line.blend [--preview line.png]
+    python scripts/bake.py --model m.safetensors --audio line.wav --mesh head.ply --out line.blend
 Several clips (one .blend each, in the --out folder):
     blender -b scene.blend --python-exit-code 1 -P scripts/bake.py -- --model m.safetensors \\
         --batch-dir clips/ --object Head --out baked/
+    python scripts/bake.py --scene scene.blend --model m.safetensors --batch-dir clips/ \\
+        --object Head --out baked/
 
 Exit status: 0 done; 2 an input was refused or the arguments are wrong (the message says
 why; no traceback); 1 some clips of a batch failed (the others are written); 130
-interrupted. ``--python-exit-code 1`` makes any unexpected Python error exit 1 as well.
+interrupted. In Blender, ``--python-exit-code 1`` makes any unexpected Python error exit 1
+as well (a plain Python does so by itself).
 """
 import os
 import sys
 
-if __name__ == "__main__" and not __package__:  # run as a file by -P: import the package
+if __name__ == "__main__" and not __package__:  # run as a file (-P, or python FILE): import the package
     sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
     from gdpnet_blender import headless as _self
 
@@ -34,9 +43,20 @@ PROG = "gdpnet bake"
 
 def build_parser():
     B = core()
+    if in_blender():
+        prog = "blender -b [scene.blend] --python-exit-code 1 -P scripts/bake.py --"
+    else:
+        prog = f"{os.path.basename(sys.executable)} scripts/bake.py [--]"
     p = argparse.ArgumentParser(
-        prog="blender -b [scene.blend] --python-exit-code 1 -P scripts/bake.py --",
-        description="Bakes GDPnet lipsync onto a mesh and saves .blend files (see docs/blender.md).")
+        prog=prog,
+        description="Bakes GDPnet lipsync onto a mesh and saves .blend files (see docs/blender.md).",
+        epilog="Run in Blender (blender -b [scene.blend] --python-exit-code 1 -P scripts/bake.py -- ARGS) "
+               "or in a Python with the bpy module (python scripts/bake.py ARGS); there, --scene opens "
+               "the .blend to start from.")
+    p.add_argument("--scene", metavar="BLEND",
+                   help="open this .blend first and bake into it (with --object: onto its object); "
+                        "the way to start from a scene where the bpy module has no 'blender FILE' "
+                        "command line (default: the .blend Blender opened, else an empty scene)")
     p.add_argument("--model", required=True, help="model file (.safetensors)")
     src = p.add_argument_group("input clips (one or more)")
     src.add_argument("--audio", nargs="+", action="extend", default=[], metavar="FILE",
@@ -184,6 +204,31 @@ def _preview(obj, scene, rec, path, args):
         scene.camera = old_camera
 
 
+def in_blender() -> bool:
+    """True inside the Blender program, False in a Python that imported the bpy module."""
+    return bool(bpy.app.binary_path)
+
+
+def command_args(argv=None):
+    """The command's arguments: what follows ``--``; in a plain Python without ``--``, all."""
+    argv = sys.argv if argv is None else argv
+    if "--" in argv:
+        return argv[argv.index("--") + 1:]
+    return [] if in_blender() else argv[1:]
+
+
+def open_scene(path):
+    """Opens the .blend ``path`` (BakeError naming the problem when it cannot)."""
+    B = core()
+    if not os.path.isfile(path):
+        raise B.BakeError(f"--scene {path} does not exist")
+    try:
+        bpy.ops.wm.open_mainfile(filepath=os.path.abspath(path), load_ui=False)
+    except RuntimeError as exc:
+        msg = str(exc).strip().splitlines()[-1] if str(exc).strip() else "unreadable"
+        raise B.BakeError(f"--scene {path} cannot be opened as a .blend file ({msg})") from None
+
+
 def run(args, log, warn):
     B = core()
     g = gdpnet()
@@ -201,6 +246,8 @@ def run(args, log, warn):
     if args.preview_frames < 1 or not 16 <= args.preview_size <= 4096:
         raise B.BakeError("--preview-frames must be >= 1 and --preview-size in 16 .. 4096")
     B.load_model(args.model)  # refuse a bad model before touching the scene
+    if args.scene:
+        open_scene(args.scene)
     if not bpy.data.filepath and not args.object:
         bpy.ops.wm.read_factory_settings(use_empty=True)  # no .blend opened: an empty scene
     scene = bpy.context.scene
@@ -262,9 +309,9 @@ def run(args, log, warn):
 
 
 def main(argv=None):
-    """Entry point; ``argv`` defaults to the arguments after ``--``."""
+    """Entry point; ``argv`` defaults to the command's arguments (command_args)."""
     if argv is None:
-        argv = sys.argv[sys.argv.index("--") + 1:] if "--" in sys.argv else []
+        argv = command_args()
 
     def log(msg):
         print(f"{PROG}: {msg}")

@@ -2,7 +2,6 @@
 from __future__ import annotations
 
 import os
-import threading
 
 import bpy
 from bpy.props import (BoolProperty, CollectionProperty, EnumProperty, FloatProperty, IntProperty,
@@ -165,45 +164,26 @@ class GDPNET_OT_bake(bpy.types.Operator):
         _report_record(self, rec)
         return {"FINISHED"}
 
-    # Interactive: predict in a thread (the core releases the GIL), Esc cancels; the
+    # Interactive: predict in a thread (baking.BackgroundPrediction), Esc cancels; the
     # Blender data is written on the main thread when the prediction is done.
     def invoke(self, context, event):
         if context.window is None:
             return self.execute(context)
         opts, self._write = self._options(context)
-        obj = context.active_object
         try:
             self._g = gdpnet()
-            baking.check_object(obj)
-            template = baking.rest_shape(obj)
+            model = opts.pop("model")
+            self._job = baking.BackgroundPrediction(context.active_object, model=model,
+                                                    scene=context.scene, **opts)
         except (ImportError, ValueError) as exc:
             self.report({"ERROR"}, str(exc))
             return {"CANCELLED"}
-        self._object, self._scene = obj.name, context.scene.name
-        self._done, self._total, self._cancel, self._result = 0, 1, False, None
-        fps = baking.scene_fps(context.scene)
-
-        def work():
-            try:
-                self._result = ("ok", core().plan_bake(
-                    opts["model"], template, audio=opts["audio"], features=opts["features"],
-                    subject=opts["subject"], sentence=opts["sentence"], style=opts["style"],
-                    scene_fps=fps, start_frame=opts["start_frame"], mode=opts["mode"],
-                    progress=self._progress, cancel=lambda: self._cancel))
-            except BaseException as exc:  # handed to the main thread, reported there
-                self._result = ("error", exc)
-
-        self._thread = threading.Thread(target=work, daemon=True)
-        self._thread.start()
         wm = context.window_manager
         self._timer = wm.event_timer_add(0.1, window=context.window)
         wm.progress_begin(0, 1000)
         wm.modal_handler_add(self)
         context.workspace.status_text_set("GDPnet: predicting... (Esc to cancel)")
         return {"RUNNING_MODAL"}
-
-    def _progress(self, done, total):
-        self._done, self._total = done, total
 
     def _finish(self, context):
         wm = context.window_manager
@@ -212,31 +192,31 @@ class GDPNET_OT_bake(bpy.types.Operator):
         context.workspace.status_text_set(None)
 
     def modal(self, context, event):
+        job = self._job
         if event.type == "ESC":
-            self._cancel = True  # polled by the prediction; honoured below if it has finished
-        finished = not self._thread.is_alive()
-        if not (finished and (event.type == "TIMER" or self._cancel)):
+            job.cancel()  # polled by the prediction; honoured below if it has finished
+        if not (job.finished and (event.type == "TIMER" or job.cancelled)):
             if event.type == "TIMER":
-                context.window_manager.progress_update(int(800 * self._done / max(self._total, 1)))
+                context.window_manager.progress_update(int(800 * job.fraction))
             return {"RUNNING_MODAL"}
         self._finish(context)
-        kind, value = self._result
-        if self._cancel:  # Esc before anything was written: nothing is written
-            kind, value = "error", self._g.Cancelled("bake cancelled")
-        if kind == "error":
-            if isinstance(value, self._g.Cancelled):
-                self.report({"WARNING"}, "GDPnet: bake cancelled")
-            elif isinstance(value, ValueError):
-                self.report({"ERROR"}, str(value))
-            else:
-                self.report({"ERROR"}, f"GDPnet: {type(value).__name__}: {value}")
+        try:
+            plan = job.plan()  # Esc before anything was written: nothing is written
+        except self._g.Cancelled:
+            self.report({"WARNING"}, "GDPnet: bake cancelled")
             return {"CANCELLED"}
-        obj = bpy.data.objects.get(self._object)
-        scene = bpy.data.scenes.get(self._scene)
+        except ValueError as exc:
+            self.report({"ERROR"}, str(exc))
+            return {"CANCELLED"}
+        except Exception as exc:  # noqa: BLE001 - reported to the user, not raised into Blender
+            self.report({"ERROR"}, f"GDPnet: {type(exc).__name__}: {exc}")
+            return {"CANCELLED"}
+        obj = bpy.data.objects.get(job.object_name)
+        scene = bpy.data.scenes.get(job.scene_name)
         try:
             if obj is None or scene is None:
                 raise core().BakeError("the object or scene was removed during the bake")
-            rec = baking.apply(obj, value, scene=scene, **self._write)
+            rec = baking.apply(obj, plan, scene=scene, **self._write)
         except ValueError as exc:
             self.report({"ERROR"}, str(exc))
             return {"CANCELLED"}
