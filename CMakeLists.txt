@@ -15,6 +15,11 @@ set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
 option(GDPNET_NATIVE_ARCH "Optimise for this machine's CPU (-march=native); turn off for portable builds" ON)
 option(GDPNET_BUILD_TESTS "Build the GoogleTest suites" ON)
 option(GDPNET_BUILD_PYTHON "Build the pybind11 module gdpnet._native" ON)
+option(GDPNET_WITH_ESPEAK "Speech synthesis through espeak-ng (gdpnet.synthesize, the synthetic corpus)" ON)
+# The distributable module (scripts/build_portable.sh): every dependency comes from
+# GDPNET_DEPS_PREFIX and GDPNET_HEADERS_DIR, built for the portable target by that script,
+# and the module exports nothing but PyInit__native. See docs/portable.md.
+option(GDPNET_PORTABLE "Build the distributable module against scripts/build_portable.sh's dependencies" OFF)
 
 # The Python that scripts, tests and Blender use on Debian is /usr/bin/python3; a pyenv
 # python earlier on PATH has no NumPy, so prefer the system one unless told otherwise.
@@ -22,16 +27,23 @@ if(NOT Python_EXECUTABLE AND EXISTS /usr/bin/python3)
   set(Python_EXECUTABLE /usr/bin/python3 CACHE FILEPATH "Python used for the module and tests")
 endif()
 
-find_package(Eigen3 3.3 REQUIRED CONFIG)
-find_package(OpenMesh REQUIRED CONFIG)
-find_package(nlohmann_json 3 REQUIRED CONFIG)
-find_package(OpenMP REQUIRED)
-# Audio: libsndfile decodes WAV/FLAC/OGG, libsoxr resamples (pkg-config, as Debian ships them).
-find_package(PkgConfig REQUIRED)
-pkg_check_modules(SNDFILE REQUIRED IMPORTED_TARGET sndfile)
-pkg_check_modules(SOXR REQUIRED IMPORTED_TARGET soxr)
-# Speech synthesis with phoneme events for the synthetic corpus.
-pkg_check_modules(ESPEAK REQUIRED IMPORTED_TARGET espeak-ng)
+if(GDPNET_PORTABLE)
+  # The same target names as below, defined on the portable build's own dependencies.
+  include(${CMAKE_CURRENT_SOURCE_DIR}/cmake/PortableDeps.cmake)
+else()
+  find_package(Eigen3 3.3 REQUIRED CONFIG)
+  find_package(OpenMesh REQUIRED CONFIG)
+  find_package(nlohmann_json 3 REQUIRED CONFIG)
+  find_package(OpenMP REQUIRED)
+  # Audio: libsndfile decodes WAV/FLAC/OGG, libsoxr resamples (pkg-config, as Debian ships them).
+  find_package(PkgConfig REQUIRED)
+  pkg_check_modules(SNDFILE REQUIRED IMPORTED_TARGET sndfile)
+  pkg_check_modules(SOXR REQUIRED IMPORTED_TARGET soxr)
+  # Speech synthesis with phoneme events for the synthetic corpus.
+  if(GDPNET_WITH_ESPEAK)
+    pkg_check_modules(ESPEAK REQUIRED IMPORTED_TARGET espeak-ng)
+  endif()
+endif()
 
 set(GDPNET_WARNINGS -Wall -Wextra -Wpedantic -Wno-unused-parameter)
 # GCC 12 reports false "may be used uninitialized" inside its own AVX-512 intrinsics

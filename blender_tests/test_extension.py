@@ -236,6 +236,28 @@ def inside_install(a):
           f"the mesh moves up to {moved * 1000:.2f} mm, max error against the prediction {worst:.2g} m",
           flush=True)
 
+    # The machine check a user runs in Blender (README, "Check a machine") passes with the
+    # installed package and finds no system library besides glibc in the portable build.
+    import importlib
+    import io
+    import json as _json
+    from contextlib import redirect_stdout
+
+    check_mod = importlib.import_module("gdpnet.check")
+    buf = io.StringIO()
+    with redirect_stdout(buf):
+        rc = check_mod.main(["--json"])
+    report = _json.loads(buf.getvalue())
+    check(rc == 0 and report["ok"], f"gdpnet check failed inside Blender: {report}")
+    if os.path.isdir(libs_dir):
+        check(report["module_requires"] == "x86-64-v3",
+              f"the portable module names no CPU requirement: {report['module_requires']}")
+        gdpnet_libs = [p for p in report["system_libraries"] if "gdpnet" in p or "sndfile" in p
+                       or "OpenMesh" in p or "soxr" in p or "gomp" in p or "espeak" in p]
+        check(not gdpnet_libs, f"the module pulled in system libraries: {gdpnet_libs}")
+    print(f"ext_check: gdpnet check in Blender: ok ({report['build']['isa']}, "
+          f"requires {report['module_requires']})", flush=True)
+
     # Uninstalling (blender --command extension remove REPO.ID) takes the wheel's files away too.
     rc = bl_extension_cli.cli_extension_handler(["remove", f"{REPO_ID}.gdpnet_blender"])
     sys.stdout.flush()

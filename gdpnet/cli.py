@@ -235,3 +235,8 @@ def main(argv=None) -> int:
     except (Cancelled, KeyboardInterrupt):
         print(f"gdpnet {args.command}: cancelled", file=sys.stderr)
         return 130
+    except RuntimeError as exc:
+        if "no speech synthesiser" not in str(exc):  # a build without espeak-ng (portable)
+            raise
+        print(f"gdpnet {args.command}: error: {exc}", file=sys.stderr)
+        return 1

@@ -1,8 +1,19 @@
 #!/usr/bin/env bash
 # Runs every test: installs what is missing, builds (incrementally), then CTest runs the
-# GoogleTest suites and the Python tests (pytest under /usr/bin/python3).
+# GoogleTest suites, the Python tests (pytest under /usr/bin/python3) and the Blender tests
+# against every Blender there is: Debian's blender and the bpy environments.
+#   1. scripts/setup.sh         Debian packages
+#   2. scripts/bpy_envs.sh      PyPI's bpy 4.2 / 4.5 / 5.0, one venv each (cached in ~/.cache/gdpnet)
+#   3. scripts/build.sh         the developer build; its configure step registers a Blender
+#                               test set per environment found
+#   4. scripts/build_portable.sh the distributable module and wheel (toolchain and
+#                               third-party builds cached in ~/.cache/gdpnet), which the
+#                               extension, zip and isolation tests install
+# Extra arguments go to ctest (e.g. -L bpy-5.0, -R python).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/setup.sh
+bash scripts/bpy_envs.sh
 bash scripts/build.sh
+bash scripts/build_portable.sh
 ctest --test-dir "${BUILD_DIR:-build}" --output-on-failure -j "${JOBS:-$(nproc)}" "$@"

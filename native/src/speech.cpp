@@ -2,6 +2,31 @@
 
 #include "gdpnet/common.h"
 
+// GDPNET_WITH_ESPEAK=0 (CMake option GDPNET_WITH_ESPEAK=OFF, the portable module) builds
+// the library without espeak-ng: synthesize() then says so, everything else is unchanged.
+#ifndef GDPNET_WITH_ESPEAK
+#define GDPNET_WITH_ESPEAK 1
+#endif
+
+#if !GDPNET_WITH_ESPEAK
+#include <stdexcept>
+
+namespace gdpnet::speech {
+
+std::string espeak_version() { return ""; }
+
+Utterance synthesize(const std::string&, const Voice&) {
+  throw std::runtime_error(
+      "synthesize: this build of gdpnet has no speech synthesiser (it was built without espeak-ng, "
+      "as the portable module for Blender is). Speech synthesis, and so the synthetic corpus "
+      "(python3 -m gdpnet synth / speak), needs the developer build: bash scripts/build.sh on "
+      "Debian 12 with espeak-ng installed (bash scripts/setup.sh), see README.md");
+}
+
+}  // namespace gdpnet::speech
+
+#else  // GDPNET_WITH_ESPEAK
+
 #include <espeak-ng/speak_lib.h>
 
 #include <algorithm>
@@ -244,3 +269,5 @@ Utterance synthesize(const std::string& text, const Voice& voice) {
 }
 
 }  // namespace gdpnet::speech
+
+#endif  // GDPNET_WITH_ESPEAK
