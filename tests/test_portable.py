@@ -57,12 +57,21 @@ pytestmark = pytest.mark.skipif(
     reason="no portable wheel in build/portable/wheel/ (bash scripts/build_portable.sh builds it)")
 
 
-def _load_check_module():
+def _load_script(name):
+    """scripts/portable/<name>.py as a module."""
     spec = importlib.util.spec_from_file_location(
-        "check_module", os.path.join(ROOT, "scripts", "portable", "check_module.py"))
+        name, os.path.join(ROOT, "scripts", "portable", f"{name}.py"))
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
     return mod
+
+
+def _load_check_module():
+    return _load_script("check_module")
+
+
+def _load_smoke():
+    return _load_script("smoke")
 
 
 @pytest.fixture(scope="module")
@@ -240,21 +249,9 @@ def _reference(data_dir):
     for ext in ("wav", "flac"):
         ref[f"samples_{ext}"], _ = gdpnet.decode_audio(os.path.join(data_dir, f"tone.{ext}"))
     ref["features"] = gdpnet.audio_features(os.path.join(data_dir, "tone.wav"), fps=30)
-    rng = np.random.default_rng(5)
-    n, d, frames = 40, 40, 160
-    feats = rng.normal(0, 1, (frames, 16, d)).astype(np.float32)
-    template = rng.normal(0, 0.1, (1, n, 3)).astype(np.float32)
-    basis = rng.normal(0, 0.01, (d, n * 3)).astype(np.float32)
-    verts = (template + (np.tanh(feats[:, 8, :]) @ basis).reshape(frames, n, 3)).astype(np.float32)
-    starts = np.zeros(frames, np.uint8)
-    starts[::80] = 1
-    data = {"features": feats, "vertices": verts, "templates": template,
-            "template_index": np.zeros(frames, np.int32), "identity": (np.arange(frames) // 80).astype(np.int32),
-            "sequence_start": starts, "rhat": rng.normal(0, 1, (frames, 16)).astype(np.float32)}
-    mc, tc = gdpnet.make_configs("f", num_vertices=n, feature_dim=d, num_identities=2, feature_type="toy",
-                                 epochs=4, pairs_per_batch=16, learning_rate=2e-3, seed=2, threads=2)
-    mc.num_coeffs, mc.latent, mc.decoder_hidden, mc.filters = 8, 16, 32, [8, 8, 16, 16]
-    t = gdpnet.Trainer(mc, tc, ["a", "b"])
+    smoke = _load_smoke()
+    t, data = smoke.toy_trainer(gdpnet, np, n=40, d=40, frames=160, segment=80, epochs=4, seed=2)
+    feats, template = data["features"], data["templates"]
     t.initialize(data)
     t.run(data)
     model = t.model()

@@ -26,6 +26,27 @@ RESULTS: dict[str, str] = {}
 info: dict = {}
 
 
+def toy_trainer(gdpnet, np, *, n, d, frames, segment, epochs, seed):
+    """A small variant-(f) trainer over a toy corpus: `frames` frames of `n` vertices that
+    follow `d` random features through a fixed random basis, two identities taking turns
+    every `segment` frames. Returns (trainer, data); the trainer is not initialised."""
+    rng = np.random.default_rng(seed + 4)
+    feats = rng.normal(0, 1, (frames, 16, d)).astype(np.float32)
+    template = rng.normal(0, 0.1, (1, n, 3)).astype(np.float32)
+    basis = rng.normal(0, 0.01, (d, n * 3)).astype(np.float32)
+    verts = (template + (np.tanh(feats[:, 8, :]) @ basis).reshape(frames, n, 3)).astype(np.float32)
+    starts = np.zeros(frames, np.uint8)
+    starts[::segment] = 1
+    data = {"features": feats, "vertices": verts, "templates": template,
+            "template_index": np.zeros(frames, np.int32),
+            "identity": (np.arange(frames) // segment % 2).astype(np.int32),
+            "sequence_start": starts, "rhat": rng.normal(0, 1, (frames, 16)).astype(np.float32)}
+    mc, tc = gdpnet.make_configs("f", num_vertices=n, feature_dim=d, num_identities=2, feature_type="toy",
+                                 epochs=epochs, pairs_per_batch=16, learning_rate=2e-3, seed=seed, threads=2)
+    mc.num_coeffs, mc.latent, mc.decoder_hidden, mc.filters = 8, 16, 32, [8, 8, 16, 16]
+    return gdpnet.Trainer(mc, tc, ["a", "b"]), data
+
+
 def mapped_files() -> set[str]:
     """Paths of the files mapped into this process (/proc/self/maps)."""
     mapped = set()
@@ -158,21 +179,9 @@ def main() -> int:
 
     @check("train_save_load_predict")
     def _():
-        rng = np.random.default_rng(0)
         n, d, frames = 30, 40, 120
-        feats = rng.normal(0, 1, (frames, 16, d)).astype(np.float32)
-        template = rng.normal(0, 0.1, (1, n, 3)).astype(np.float32)
-        basis = rng.normal(0, 0.01, (d, n * 3)).astype(np.float32)
-        verts = template + (np.tanh(feats[:, 8, :]) @ basis).reshape(frames, n, 3)
-        starts = np.zeros(frames, np.uint8)
-        starts[::60] = 1
-        data_ = {"features": feats, "vertices": verts.astype(np.float32), "templates": template,
-                 "template_index": np.zeros(frames, np.int32), "identity": (np.arange(frames) // 60).astype(np.int32),
-                 "sequence_start": starts, "rhat": rng.normal(0, 1, (frames, 16)).astype(np.float32)}
-        mc, tc = gdpnet.make_configs("f", num_vertices=n, feature_dim=d, num_identities=2, feature_type="toy",
-                                     epochs=3, pairs_per_batch=16, learning_rate=2e-3, seed=1, threads=2)
-        mc.num_coeffs, mc.latent, mc.decoder_hidden, mc.filters = 8, 16, 32, [8, 8, 16, 16]
-        t = gdpnet.Trainer(mc, tc, ["a", "b"])
+        t, data_ = toy_trainer(gdpnet, np, n=n, d=d, frames=frames, segment=60, epochs=3, seed=1)
+        feats, template = data_["features"], data_["templates"]
         t.initialize(data_)
         before = t.evaluate(data_)["val_loss"]
         t.run(data_)
