@@ -3,7 +3,7 @@
 # Safe to run again: apt-get skips what is already installed.
 set -euo pipefail
 PKGS=(
-  build-essential cmake ninja-build pkg-config
+  build-essential cmake ninja-build pkg-config binutils curl ca-certificates git xz-utils
   libeigen3-dev libopenmesh-dev libgtest-dev nlohmann-json3-dev
   pybind11-dev python3-dev python3-numpy python3-pytest python3-setuptools python3-pip
   libsndfile1-dev libsoxr-dev libespeak-ng-dev espeak-ng-data ffmpeg
