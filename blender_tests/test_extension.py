@@ -252,8 +252,11 @@ def inside_install(a):
     if os.path.isdir(libs_dir):
         check(report["module_requires"] == "x86-64-v3",
               f"the portable module names no CPU requirement: {report['module_requires']}")
-        gdpnet_libs = [p for p in report["system_libraries"] if "gdpnet" in p or "sndfile" in p
-                       or "OpenMesh" in p or "soxr" in p or "gomp" in p or "espeak" in p]
+        # Blender's own process may map some of these (bpy 4.2 loads the system's libgomp),
+        # so only libraries Blender does not use are named here; the module's own needs are
+        # checked on the binary (scripts/portable/check_module.py) and in a chroot.
+        gdpnet_libs = [p for p in report["system_libraries"]
+                       if any(k in os.path.basename(p) for k in ("sndfile", "OpenMesh", "soxr", "espeak"))]
         check(not gdpnet_libs, f"the module pulled in system libraries: {gdpnet_libs}")
     print(f"ext_check: gdpnet check in Blender: ok ({report['build']['isa']}, "
           f"requires {report['module_requires']})", flush=True)
