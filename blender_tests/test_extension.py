@@ -238,15 +238,13 @@ def inside_install(a):
 
     # The machine check a user runs in Blender (README, "Check a machine") passes with the
     # installed package and finds no system library besides glibc in the portable build.
-    import importlib
     import io
     import json as _json
     from contextlib import redirect_stdout
 
-    check_mod = importlib.import_module("gdpnet.check")
     buf = io.StringIO()
     with redirect_stdout(buf):
-        rc = check_mod.main(["--json"])
+        rc = mod.check(["--json"])
     report = _json.loads(buf.getvalue())
     check(rc == 0 and report["ok"], f"gdpnet check failed inside Blender: {report}")
     if os.path.isdir(libs_dir):

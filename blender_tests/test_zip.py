@@ -81,6 +81,13 @@ def main():
                 "the installed headless command")
         if not os.path.isfile(out) or "gdpnet bake: " not in r.stdout:
             sys.exit(f"FAIL the installed headless command wrote no {out}\n{r.stdout[-2000:]}")
+        # The machine check a user runs headless (README, "Check a machine").
+        r = run([a.blender, "-b", "--python-exit-code", "1", "--python-expr",
+                 "import sys, gdpnet_blender as g; sys.exit(g.check())"], env,
+                "the installed add-on's machine check")
+        if "this machine runs GDPnet" not in r.stdout:
+            sys.exit(f"FAIL the installed add-on's check printed no verdict\n{r.stdout[-2000:]}")
+        print(next(ln for ln in r.stdout.splitlines() if ln.startswith("build ")))
         print("PASS test_zip")
     return 0
 

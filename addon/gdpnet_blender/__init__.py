@@ -39,7 +39,26 @@ record = baking.record
 prepare = baking.prepare
 apply = baking.apply
 
-__all__ = ["bake", "clear", "record", "prepare", "apply", "register", "unregister"]
+
+
+def check(argv=()) -> int:
+    """Runs gdpnet's machine check (``python3 -m gdpnet check``) with the gdpnet package this
+    add-on uses: CPU, glibc, the native module and what it was built for, the system
+    libraries it pulled in, and one run of the core. Prints a report; returns 0 when this
+    machine runs GDPnet. Headless::
+
+        blender -b --python-exit-code 1 --python-expr \
+            "import sys, gdpnet_blender as g; sys.exit(g.check())"   # legacy add-on (3.x)
+        blender -b --python-exit-code 1 --python-expr \
+            "import sys, bl_ext.user_default.gdpnet_blender as g; sys.exit(g.check())"  # extension
+    """
+    import importlib
+
+    _deps.gdpnet()
+    return importlib.import_module("gdpnet.check").main(list(argv))
+
+
+__all__ = ["bake", "clear", "record", "prepare", "apply", "check", "register", "unregister"]
 
 
 _registered = False
