@@ -11,10 +11,14 @@ differ from the rest shape. Only bpy and NumPy are used.
 """
 import argparse
 import importlib.util
+import os
 import sys
 
 import bpy
 import numpy as np
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import mesh_eval  # noqa: E402  (bpy and NumPy only)
 
 if "--" in sys.argv:
     argv = sys.argv[sys.argv.index("--") + 1:]
@@ -40,18 +44,7 @@ ref = np.load(args.expected)
 rest = np.empty(len(obj.data.vertices) * 3, np.float32)
 obj.data.shape_keys.reference_key.data.foreach_get("co", rest)
 rest = rest.reshape(-1, 3)
-scene = bpy.context.scene
-worst, moved = 0.0, 0.0
-for j in range(len(ref)):
-    scene.frame_set(args.start + j)
-    ev = obj.evaluated_get(bpy.context.evaluated_depsgraph_get())
-    me = ev.to_mesh()
-    co = np.empty(len(me.vertices) * 3, np.float32)
-    me.vertices.foreach_get("co", co)
-    ev.to_mesh_clear()
-    co = co.reshape(-1, 3)
-    worst = max(worst, float(np.abs(co - ref[j]).max()))
-    moved = max(moved, float(np.abs(co - rest).max()))
+worst, moved = mesh_eval.deviation(obj, ref, args.start, rest)
 if worst > 1e-5:
     problems.append(f"max error {worst:.3g} m against the prediction")
 if moved < 1e-3:

@@ -23,6 +23,7 @@ if os.path.join(REPO, "addon") not in sys.path:
 
 import gdpnet  # noqa: E402  (PYTHONPATH=<repo>, set by CTest)
 import gdpnet_blender  # noqa: E402
+from mesh_eval import evaluated  # noqa: E402,F401  (the tests call h.evaluated)
 from gdpnet import bake as core  # noqa: E402
 from gdpnet_blender import _compat as compat  # noqa: E402
 
@@ -85,19 +86,6 @@ def mesh_object(name, verts, faces, scene=None):
 def demo_head(name="head"):
     head = gdpnet.demo_head()
     return mesh_object(name, head["vertices"], head["faces"])
-
-
-def evaluated(obj, frame, subframe=0.0):
-    """(N, 3) float32 vertices of the evaluated mesh at a frame (plus subframe)."""
-    scene = bpy.context.scene
-    scene.frame_set(int(frame), subframe=subframe)
-    dg = bpy.context.evaluated_depsgraph_get()
-    ev = obj.evaluated_get(dg)
-    me = ev.to_mesh()
-    co = np.empty(len(me.vertices) * 3, np.float32)
-    me.vertices.foreach_get("co", co)
-    ev.to_mesh_clear()
-    return co.reshape(-1, 3)
 
 
 def expected(model_path, template, rate, style=None, audio=None, features=None):

@@ -26,6 +26,7 @@ Prints Blender's validation and install lines; exits 1 with a message on any fai
 The same file is the Blender-side script (--inside), run by the bpy Python.
 """
 import argparse
+import importlib.util
 import os
 import subprocess
 import sys
@@ -219,17 +220,11 @@ def inside_install(a):
     ref = model.predict(gdpnet.audio_features(a.audio, fps=model.fps), head["vertices"], style="bob")
     ref = gdpnet.bake.resample(ref, model.fps, 24.0)
     rest = head["vertices"].astype(np.float64)
-    worst, moved = 0.0, 0.0
-    for j in range(len(ref)):
-        scene.frame_set(start + j)
-        ev = obj.evaluated_get(bpy.context.evaluated_depsgraph_get())
-        m = ev.to_mesh()
-        co = np.empty(len(m.vertices) * 3, np.float32)
-        m.vertices.foreach_get("co", co)
-        ev.to_mesh_clear()
-        co = co.reshape(-1, 3)
-        worst = max(worst, float(np.abs(co - ref[j]).max()))
-        moved = max(moved, float(np.abs(co - rest).max()))
+    # blender_tests/mesh_eval.py by its path: the repository stays off sys.path here.
+    spec = importlib.util.spec_from_file_location("mesh_eval", os.path.join(HERE, "mesh_eval.py"))
+    mesh_eval = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mesh_eval)
+    worst, moved = mesh_eval.deviation(obj, ref, start, rest)
     check(moved > 1e-3, f"the evaluated mesh moves at most {moved:.3g} m over the bake")
     check(worst <= 1e-5, f"the evaluated mesh differs from the prediction by up to {worst:.3g} m")
     print(f"ext_check: baked {len(keys.key_blocks)} shape keys, {len(ref)} frames from frame {start}: "

@@ -15,6 +15,9 @@ import addon_utils
 import bpy
 import numpy as np
 
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import mesh_eval  # noqa: E402  (bpy and NumPy only: no gdpnet on the path)
+
 argv = sys.argv[sys.argv.index("--") + 1:]
 p = argparse.ArgumentParser()
 p.add_argument("--zip", required=True)
@@ -57,15 +60,7 @@ assert bpy.ops.gdpnet.bake() == {"FINISHED"}
 model = gdpnet.Model.load(args.model)
 ref = model.predict(gdpnet.audio_features(args.audio, fps=model.fps), head["vertices"], style="carol")
 ref = gdpnet.bake.resample(ref, model.fps, 30 / 1.001)
-worst = 0.0
-for j in range(len(ref)):
-    scene.frame_set(3 + j)
-    ev = obj.evaluated_get(bpy.context.evaluated_depsgraph_get())
-    m = ev.to_mesh()
-    co = np.empty(len(m.vertices) * 3, np.float32)
-    m.vertices.foreach_get("co", co)
-    ev.to_mesh_clear()
-    worst = max(worst, float(np.abs(co.reshape(-1, 3) - ref[j]).max()))
+worst, _ = mesh_eval.deviation(obj, ref, 3)
 assert worst <= 1e-5, f"max error {worst}"
 assert np.abs(ref - head["vertices"]).max() > 1e-3, "the prediction hardly moves"
 info = dict(getattr(gdpnet._native, "build_info", {}))
