@@ -317,7 +317,8 @@ TEST(Safetensors, ShapesAreChecked) {
 }
 
 TEST(Safetensors, OffsetsAreChecked) {
-  // The example message of the brief, exactly.
+  // A tensor whose data_offsets cover fewer bytes than its dtype and shape need: the
+  // message names the tensor, both sizes and the offsets.
   try {
     st::parse(image(R"({"dec.w":{"dtype":"F32","shape":[10,20],"data_offsets":[0,400]}})",
                     std::string(400, '\0')),

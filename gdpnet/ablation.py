@@ -364,8 +364,8 @@ def add_parser(sub) -> None:
     a.add_argument("--evaluate-only", action="store_true",
                    help="evaluate the models of an existing report in --out again and rewrite its tables")
     a.add_argument("--absolute-eps", action="store_true",
-                   help="Adam's eps absolute (the SPEC literally; before session 4) instead of relative to "
-                        "the data's scale")
+                   help="Adam's eps absolute (1e-8, as written for the paper's setting) instead of relative "
+                        "to the data's scale (docs/design.md)")
     a.add_argument("--augment", type=float, default=0.5,
                    help="noise augmentation probability for every variant (gdpnet.augment; 0 = off)")
     a.add_argument("--augment-copies", type=int, default=ex.AUGMENT_COPIES,

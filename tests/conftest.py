@@ -82,7 +82,7 @@ def trained(data, small_options):
 
 @pytest.fixture(scope="session")
 def shared_dir():
-    """The team's shared folder beside the repository (FLAME data lives under data/flame)."""
+    """The data folder beside the repository (FLAME data under data/flame; GDPNET_SHARED_DIR overrides)."""
     return os.environ.get("GDPNET_SHARED_DIR", os.path.join(os.path.dirname(ROOT), "shared"))
 
 

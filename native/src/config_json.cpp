@@ -156,7 +156,7 @@ TrainConfig train_config_from_json(const std::string& text, const std::string& w
   field(j, "checkpoint_path", c.checkpoint_path, what, seen);
   field(j, "checkpoint_every_steps", c.checkpoint_every_steps, what, seen);
   field(j, "augment_probability", c.augment_probability, what, seen);  // absent in older files
-  field(j, "augment_copies", c.augment_copies, what, seen);            // absent before session 5
+  field(j, "augment_copies", c.augment_copies, what, seen);            // absent in older files (one copy)
   no_unknown(j, seen, what);
   try {
     c.constraint = parse_constraint(constraint);
