@@ -185,7 +185,7 @@ def _run_child(args, part, pythonpath, cwd=None) -> list[dict]:
     return [json.loads(line) for line in out.stdout.splitlines() if line.strip()]
 
 
-def _module_row(args) -> dict:
+def _module_row() -> dict:
     from . import _native
 
     return {"name": "build", "value": _native.build_info["target"], "unit": "",
@@ -198,7 +198,7 @@ def main(args) -> int:
         child = {"infer": _child_infer, "train": _child_train, "vocaset": _child_vocaset_epoch}
         rows = child[args.only](args)
         if args.only == "infer":
-            rows.append(_module_row(args))
+            rows.append(_module_row())
         for r in rows:
             print(json.dumps(r))
         return 0
@@ -244,7 +244,7 @@ def _merge_rounds(runs: list[list[dict]]) -> list[dict]:
             groups.setdefault((r["name"], label), []).append(dict(r, build=label, isa=build["isa"],
                                                                    compiler=build.get("compiler")))
     out = []
-    for (_, _), rs in groups.items():
+    for rs in groups.values():
         r = dict(rs[0])
         r["value"] = round(float(np.median([x["value"] for x in rs])), 3)
         if len(rs) > 1:
