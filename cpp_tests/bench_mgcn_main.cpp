@@ -14,9 +14,9 @@
 //   {"name":"mgcn_vocaset_train_estimate_s", ...}  the default training schedule
 //   {"name":"mgcn_vocaset_encode_estimate_s", ...} 82,000 frames encoded
 //   {"name":"mgcn_peak_mib", ...}          peak resident set (VmHWM)
-#include "gdpnet/demo_head.h"
-#include "gdpnet/mesh.h"
-#include "gdpnet/mgcn.h"
+#include "gdpnet/synth/demo_head.h"
+#include "gdpnet/io/mesh.h"
+#include "gdpnet/mgcn/mgcn.h"
 
 #include <omp.h>
 

@@ -13,7 +13,7 @@
 //
 // Build: the CMake target gdpnet_bench_pca, or from the repository root
 //   g++ -std=c++17 -O3 -DNDEBUG -DEIGEN_DONT_PARALLELIZE -march=native -fopenmp
-//       -Inative/include -isystem /usr/include/eigen3 native/src/pca.cpp
+//       -Inative/include -isystem /usr/include/eigen3 native/src/model/pca.cpp
 //       cpp_tests/bench_pca_main.cpp -o /tmp/bench_pca
 // Usage: bench_pca [power_iterations=2] [chunk_rows=2048] [threads=0]
 // Prints on stdout one JSON line per metric:
@@ -33,7 +33,7 @@
 #include <string>
 #include <vector>
 
-#include "gdpnet/pca.h"
+#include "gdpnet/model/pca.h"
 
 namespace {
 

@@ -1,5 +1,5 @@
 // Phoneme-to-articulation targets and coarticulated tracks from real espeak-ng timing.
-#include "gdpnet/articulation.h"
+#include "gdpnet/synth/articulation.h"
 
 #include <gtest/gtest.h>
 

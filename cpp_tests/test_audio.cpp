@@ -1,6 +1,6 @@
 // Tests of gdpnet/audio.h and gdpnet/features.h on real files written by libsndfile.
-#include "gdpnet/audio.h"
-#include "gdpnet/features.h"
+#include "gdpnet/io/audio.h"
+#include "gdpnet/io/features.h"
 
 #include <gtest/gtest.h>
 #include <sndfile.h>

@@ -1,7 +1,7 @@
 // Tests of gdpnet::mesh::make_demo_head: size, determinism, scale and orientation,
 // topology (manifold, oriented, exactly a mouth and a neck boundary loop), geometry
 // (no degenerate faces, outward normals) and a PLY round trip.
-#include "gdpnet/demo_head.h"
+#include "gdpnet/synth/demo_head.h"
 
 #include <gtest/gtest.h>
 

@@ -1,5 +1,5 @@
 // Tests of gdpnet::mesh: PLY/OBJ read and write, OBJ sequences, .npy.
-#include "gdpnet/mesh.h"
+#include "gdpnet/io/mesh.h"
 
 #include <gtest/gtest.h>
 

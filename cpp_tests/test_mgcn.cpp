@@ -1,12 +1,12 @@
 // MGCN geometry autoencoder: mesh hierarchy invariants (on meshes built in code, the
 // demo head and the FLAME sample), gradient checks of the Chebyshev convolution, the
 // graph pooling and the whole model, training, encoding and the strict model file.
-#include "gdpnet/demo_head.h"
+#include "gdpnet/synth/demo_head.h"
 #include "gdpnet/layers/cheb_conv.h"
 #include "gdpnet/layers/graph_pool.h"
-#include "gdpnet/mesh.h"
-#include "gdpnet/mesh_hierarchy.h"
-#include "gdpnet/mgcn.h"
+#include "gdpnet/io/mesh.h"
+#include "gdpnet/mgcn/mesh_hierarchy.h"
+#include "gdpnet/mgcn/mgcn.h"
 
 #include "gradcheck.h"
 

@@ -1,7 +1,7 @@
 // Model: inference identities, file round trip, refusal of bad files, thread safety.
-#include "gdpnet/model.h"
-#include "gdpnet/safetensors.h"
-#include "gdpnet/trainer.h"
+#include "gdpnet/model/model.h"
+#include "gdpnet/model/safetensors.h"
+#include "gdpnet/model/trainer.h"
 
 #include "toy_data.h"
 

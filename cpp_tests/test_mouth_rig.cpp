@@ -1,7 +1,7 @@
 // The mouth rig on the demo head and on FLAME_sample.ply: lip gap follows the phonemes.
-#include "gdpnet/demo_head.h"
-#include "gdpnet/mesh.h"
-#include "gdpnet/mouth_rig.h"
+#include "gdpnet/synth/demo_head.h"
+#include "gdpnet/io/mesh.h"
+#include "gdpnet/synth/mouth_rig.h"
 
 #include <gtest/gtest.h>
 

@@ -1,6 +1,6 @@
 // Whole-model gradient checks: the training loss of a small network against central
 // differences, with respect to every element of every parameter tensor.
-#include "gdpnet/network.h"
+#include "gdpnet/model/network.h"
 
 #include "gradcheck.h"
 

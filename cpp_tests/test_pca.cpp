@@ -1,4 +1,4 @@
-// Tests of gdpnet::pca_top_components (native/src/pca.cpp): both paths against a
+// Tests of gdpnet::pca_top_components (native/src/model/pca.cpp): both paths against a
 // double-precision SVD of the centred matrix, chunking, determinism, rank deficiency,
 // scale invariance, argument and data errors, cancellation.
 
@@ -7,7 +7,7 @@
 #include <Eigen/QR>
 #include <Eigen/SVD>
 
-#include "gdpnet/pca.h"
+#include "gdpnet/model/pca.h"
 
 #ifdef _OPENMP
 #include <omp.h>

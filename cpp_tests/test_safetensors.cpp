@@ -1,7 +1,7 @@
 // Tests of the safetensors reader and writer: bit-exact round trips, every refusal
 // of a malformed image (with the key word of its message), and atomic writes.
 #include "gdpnet/common.h"
-#include "gdpnet/safetensors.h"
+#include "gdpnet/model/safetensors.h"
 
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>

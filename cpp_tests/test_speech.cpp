@@ -1,6 +1,6 @@
 // espeak-ng synthesis: audio, phoneme timing, voices, errors.
 #include "gdpnet/common.h"
-#include "gdpnet/speech.h"
+#include "gdpnet/synth/speech.h"
 
 #include <gtest/gtest.h>
 

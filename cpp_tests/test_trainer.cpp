@@ -1,7 +1,7 @@
 // Training: loss reduction for every variant, determinism, resume, checkpoints, bad data.
-#include "gdpnet/trainer.h"
+#include "gdpnet/model/trainer.h"
 
-#include "gdpnet/safetensors.h"
+#include "gdpnet/model/safetensors.h"
 #include "toy_data.h"
 
 #include <nlohmann/json.hpp>

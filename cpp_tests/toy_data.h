@@ -4,7 +4,7 @@
 // learn the mapping and its loss must drop far below its initial value.
 #pragma once
 
-#include "gdpnet/trainer.h"
+#include "gdpnet/model/trainer.h"
 
 #include <cmath>
 #include <filesystem>

@@ -1,6 +1,7 @@
-file(GLOB GDPNET_CORE_SOURCES CONFIGURE_DEPENDS
-  ${CMAKE_CURRENT_SOURCE_DIR}/src/*.cpp
-  ${CMAKE_CURRENT_SOURCE_DIR}/src/layers/*.cpp)
+# One folder per concern (src/ mirrors include/gdpnet/): layers/ (shared by both networks),
+# model/ (the GDPnet network, its trainer and file format), mgcn/ (the geometry
+# autoencoder), io/ (audio, features, meshes), synth/ (the synthetic corpus).
+file(GLOB_RECURSE GDPNET_CORE_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/*.cpp)
 add_library(gdpnet_core STATIC ${GDPNET_CORE_SOURCES})
 target_include_directories(gdpnet_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include
                                        PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
@@ -10,7 +11,7 @@ if(GDPNET_WITH_ESPEAK)
   target_link_libraries(gdpnet_core PUBLIC PkgConfig::ESPEAK)
 else()
   # gdpnet.synthesize then raises RuntimeError saying this build has no synthesiser.
-  set_source_files_properties(${CMAKE_CURRENT_SOURCE_DIR}/src/speech.cpp PROPERTIES COMPILE_DEFINITIONS GDPNET_WITH_ESPEAK=0)
+  set_source_files_properties(${CMAKE_CURRENT_SOURCE_DIR}/src/synth/speech.cpp PROPERTIES COMPILE_DEFINITIONS GDPNET_WITH_ESPEAK=0)
 endif()
 target_compile_options(gdpnet_core PRIVATE ${GDPNET_WARNINGS} PUBLIC ${GDPNET_OPT_FLAGS})
 # All parallelism is the core's own (see gdpnet/parallel.h): Eigen stays single-threaded.

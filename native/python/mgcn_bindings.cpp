@@ -5,7 +5,7 @@
 // included) is read in place, chunk by chunk, with the GIL released: a 4.9 GB
 // memory-mapped corpus is never copied. Other dtypes/layouts are converted, which
 // is refused above 1 GiB (the copy would double the memory).
-#include "gdpnet/mgcn.h"
+#include "gdpnet/mgcn/mgcn.h"
 
 #include <pybind11/functional.h>
 #include <pybind11/numpy.h>

@@ -3,16 +3,16 @@
 // release the GIL; Python callables serve as progress and cancel callbacks; C++ errors
 // arrive as ValueError (bad arguments), gdpnet.FormatError (a ValueError: bad files),
 // gdpnet.Cancelled (a RuntimeError) or RuntimeError with their message.
-#include "gdpnet/articulation.h"
-#include "gdpnet/audio.h"
-#include "gdpnet/mouth_rig.h"
-#include "gdpnet/demo_head.h"
-#include "gdpnet/features.h"
-#include "gdpnet/mesh.h"
-#include "gdpnet/speech.h"
-#include "gdpnet/model.h"
-#include "gdpnet/pca.h"
-#include "gdpnet/trainer.h"
+#include "gdpnet/synth/articulation.h"
+#include "gdpnet/io/audio.h"
+#include "gdpnet/synth/mouth_rig.h"
+#include "gdpnet/synth/demo_head.h"
+#include "gdpnet/io/features.h"
+#include "gdpnet/io/mesh.h"
+#include "gdpnet/synth/speech.h"
+#include "gdpnet/model/model.h"
+#include "gdpnet/model/pca.h"
+#include "gdpnet/model/trainer.h"
 
 #include <pybind11/functional.h>
 #include <pybind11/numpy.h>

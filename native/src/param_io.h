@@ -2,8 +2,8 @@
 // buffer and a safetensors file. Shared by model files and training checkpoints.
 #pragma once
 
-#include "gdpnet/network.h"
-#include "gdpnet/safetensors.h"
+#include "gdpnet/model/network.h"
+#include "gdpnet/model/safetensors.h"
 
 #include <string>
 

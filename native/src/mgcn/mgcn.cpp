@@ -1,8 +1,8 @@
-#include "gdpnet/mgcn.h"
+#include "gdpnet/mgcn/mgcn.h"
 
 #include "gdpnet/layers/activations.h"
 #include "gdpnet/layers/linear.h"
-#include "gdpnet/safetensors.h"
+#include "gdpnet/model/safetensors.h"
 #include "param_io.h"
 
 #include <nlohmann/json.hpp>

@@ -20,7 +20,7 @@
 #pragma once
 
 #include "gdpnet/common.h"
-#include "gdpnet/mesh.h"
+#include "gdpnet/io/mesh.h"
 
 #include <cstdint>
 #include <vector>

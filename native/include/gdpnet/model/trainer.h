@@ -4,9 +4,9 @@
 // uninterrupted run (same seed and threads).
 #pragma once
 
-#include "gdpnet/model.h"
-#include "gdpnet/network.h"
-#include "gdpnet/pca.h"
+#include "gdpnet/model/model.h"
+#include "gdpnet/model/network.h"
+#include "gdpnet/model/pca.h"
 
 #include <memory>
 #include <string>

@@ -4,7 +4,7 @@
 #pragma once
 
 #include "gdpnet/common.h"
-#include "gdpnet/speech.h"
+#include "gdpnet/synth/speech.h"
 
 #include <array>
 #include <string>

@@ -9,7 +9,7 @@
 //    algebraically (a rank-one correction), so chunks are used as the source wrote them.
 // Neither path forms the dim x dim covariance of a large problem nor holds the matrix.
 
-#include "gdpnet/pca.h"
+#include "gdpnet/model/pca.h"
 
 #include <Eigen/Eigenvalues>
 #include <Eigen/Householder>

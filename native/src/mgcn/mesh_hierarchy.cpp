@@ -1,4 +1,4 @@
-#include "gdpnet/mesh_hierarchy.h"
+#include "gdpnet/mgcn/mesh_hierarchy.h"
 
 #include <OpenMesh/Core/Mesh/TriMesh_ArrayKernelT.hh>
 #include <OpenMesh/Tools/Decimater/DecimaterT.hh>

@@ -14,7 +14,7 @@
 #pragma once
 
 #include "gdpnet/common.h"
-#include "gdpnet/config.h"
+#include "gdpnet/model/config.h"
 
 #include <string>
 #include <vector>

@@ -6,8 +6,8 @@
 #pragma once
 
 #include "gdpnet/common.h"
-#include "gdpnet/config.h"
-#include "gdpnet/network.h"
+#include "gdpnet/model/config.h"
+#include "gdpnet/model/network.h"
 
 #include <map>
 #include <string>

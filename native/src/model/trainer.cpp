@@ -1,8 +1,8 @@
-#include "gdpnet/trainer.h"
+#include "gdpnet/model/trainer.h"
 
 #include "gdpnet/layers/recon_loss.h"
-#include "gdpnet/parallel.h"
-#include "gdpnet/safetensors.h"
+#include "gdpnet/model/parallel.h"
+#include "gdpnet/model/safetensors.h"
 #include "param_io.h"
 
 #include <nlohmann/json.hpp>

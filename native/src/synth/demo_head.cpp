@@ -1,5 +1,5 @@
 // The demo head generated in code; see gdpnet/demo_head.h for the contract.
-#include "gdpnet/demo_head.h"
+#include "gdpnet/synth/demo_head.h"
 
 #include <Eigen/Geometry>
 

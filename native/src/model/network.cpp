@@ -1,4 +1,4 @@
-#include "gdpnet/network.h"
+#include "gdpnet/model/network.h"
 
 #include "gdpnet/layers/activations.h"
 #include "gdpnet/layers/conv1d.h"
@@ -8,7 +8,7 @@
 #include "gdpnet/layers/recon_loss.h"
 #include "gdpnet/layers/se_attention.h"
 #include "gdpnet/layers/time_pool.h"
-#include "gdpnet/parallel.h"
+#include "gdpnet/model/parallel.h"
 
 #include <algorithm>
 #include <cmath>

@@ -1,4 +1,4 @@
-#include "gdpnet/mouth_rig.h"
+#include "gdpnet/synth/mouth_rig.h"
 
 #include <algorithm>
 #include <cmath>

@@ -1,4 +1,4 @@
-#include "gdpnet/articulation.h"
+#include "gdpnet/synth/articulation.h"
 
 #include <algorithm>
 #include <cmath>

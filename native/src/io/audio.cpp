@@ -1,5 +1,5 @@
 // Decoding (libsndfile), resampling (libsoxr) and test noise. See gdpnet/audio.h.
-#include "gdpnet/audio.h"
+#include "gdpnet/io/audio.h"
 
 #include <sndfile.h>
 #include <soxr.h>

@@ -1,4 +1,4 @@
-#include "gdpnet/parallel.h"
+#include "gdpnet/model/parallel.h"
 
 #include "gdpnet/common.h"
 

@@ -1,7 +1,7 @@
 // JSON (de)serialisation of ModelConfig and TrainConfig, strict: unknown or mistyped
 // fields are refused with a message naming them, so a lying file cannot slip through.
 #include "gdpnet/common.h"
-#include "gdpnet/model.h"
+#include "gdpnet/model/model.h"
 
 #include <nlohmann/json.hpp>
 

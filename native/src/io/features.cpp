@@ -1,7 +1,7 @@
 // Native log-mel features, interpolation and windows. See gdpnet/features.h.
-#include "gdpnet/features.h"
+#include "gdpnet/io/features.h"
 
-#include "gdpnet/audio.h"
+#include "gdpnet/io/audio.h"
 
 #include <unsupported/Eigen/FFT>
 

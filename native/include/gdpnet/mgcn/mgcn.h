@@ -20,8 +20,8 @@
 
 #include "gdpnet/common.h"
 #include "gdpnet/layers/cheb_conv.h"
-#include "gdpnet/mesh_hierarchy.h"
-#include "gdpnet/model.h"  // ParamInfo, ProgressFn
+#include "gdpnet/mgcn/mesh_hierarchy.h"
+#include "gdpnet/model/model.h"  // ParamInfo, ProgressFn
 
 #include <memory>
 #include <string>

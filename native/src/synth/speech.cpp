@@ -1,4 +1,4 @@
-#include "gdpnet/speech.h"
+#include "gdpnet/synth/speech.h"
 
 #include "gdpnet/common.h"
 

@@ -3,7 +3,7 @@
 // The reader trusts nothing in the file: every size the header states is checked
 // against the real byte count before anything is allocated from it, and the whole
 // data section must be covered exactly by the tensors, with no gaps or overlaps.
-#include "gdpnet/safetensors.h"
+#include "gdpnet/model/safetensors.h"
 
 #include "gdpnet/common.h"
 

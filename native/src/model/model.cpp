@@ -1,6 +1,6 @@
-#include "gdpnet/model.h"
+#include "gdpnet/model/model.h"
 
-#include "gdpnet/safetensors.h"
+#include "gdpnet/model/safetensors.h"
 #include "param_io.h"
 
 #include <nlohmann/json.hpp>

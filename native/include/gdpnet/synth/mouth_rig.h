@@ -10,7 +10,7 @@
 // Conventions (FLAME): metres, y up, the face looks towards +z.
 #pragma once
 
-#include "gdpnet/articulation.h"
+#include "gdpnet/synth/articulation.h"
 #include "gdpnet/common.h"
 
 #include <vector>

@@ -1,4 +1,4 @@
-#include "gdpnet/config.h"
+#include "gdpnet/model/config.h"
 
 #include "gdpnet/common.h"
 
