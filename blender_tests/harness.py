@@ -27,7 +27,7 @@ from mesh_eval import evaluated  # noqa: E402,F401  (the tests call h.evaluated)
 from gdpnet import bake as core  # noqa: E402
 from gdpnet_blender import _compat as compat  # noqa: E402
 
-TOL = 1e-5  # metres: SPEC 6, every integer frame
+TOL = 1e-5  # metres: docs/spec.md §6, every integer frame
 RATES = [(24, 1.0), (25, 1.0), (30, 1.001), (30, 1.0), (50, 1.0), (60, 1.0)]
 
 
@@ -88,10 +88,18 @@ def demo_head(name="head"):
     return mesh_object(name, head["vertices"], head["faces"])
 
 
-def expected(model_path, template, rate, style=None, audio=None, features=None):
+def mean_style(model):
+    """(S,) equal weights over the model's identities: the mean style, the bake's default."""
+    return np.full(len(model.identity_names), 1.0 / len(model.identity_names), np.float32)
+
+
+def expected(model_path, template, rate, style="mean", audio=None, features=None):
     """The native prediction (gdpnet.Model.predict at the model's frames), linearly
-    interpolated to the scene frames j / rate: (J, N, 3) float64."""
+    interpolated to the scene frames j / rate: (J, N, 3) float64. ``style`` as
+    Model.predict takes it, or "mean" (the default): equal weights."""
     model = gdpnet.Model.load(model_path)
+    if isinstance(style, str) and style == "mean":
+        style = mean_style(model)
     feats = gdpnet.audio_features(audio, fps=model.fps) if audio else np.load(features)
     v = model.predict(feats, template, style=style).astype(np.float64)
     n = core.scene_frame_count(len(v), model.fps, rate)

@@ -36,6 +36,8 @@ def _cases():
          "ds.npy holds 'deepspeech' (29 features) but the model expects 'gdpnet-logmel40-v1' (40 features)"),
         ("not audio", head, dict(audio=os.path.join(TMP, "noise.wav")), "noise.wav"),
         ("unknown style", head, dict(audio=FX.speech, style="dave"), "'dave'"),
+        ("unknown mode", head, dict(audio=FX.speech, mode="sideways"),
+         "bake mode 'sideways' is not one of basis, per-frame"),
         ("not a mesh", bpy.data.objects["camera"], dict(audio=FX.speech), "not a mesh"),
     ]
 
@@ -74,8 +76,8 @@ def test_operator_refuses_with_messages():
             s.model_path = kw.get("model", FX.model)
             s.source = "FEATURES" if "features" in kw else "AUDIO"
             s.audio_path, s.features_path = kw.get("audio", ""), kw.get("features", "")
-            if "style" in kw:
-                continue  # the panel offers only the model's styles
+            if "style" in kw or "mode" in kw:
+                continue  # the panel offers only the model's styles and the known modes
             # an operator that reports an error raises RuntimeError when called from Python
             h.raises(RuntimeError, bpy.ops.gdpnet.bake, match=message)
             h.assert_same(before, h.snapshot(), f"after the refused '{name}' (operator)")

@@ -1,5 +1,6 @@
-"""Exactness of the bake (SPEC 6): at every integer frame the evaluated mesh equals the
-native prediction within 1e-5 m, for each scene rate (24, 25, 30000/1001, 30, 50, 60).
+"""Exactness of the bake (docs/spec.md §6): at every integer frame the evaluated mesh
+equals the native prediction within 1e-5 m, for each scene rate (24, 25, 30000/1001, 30,
+50, 60).
 
     blender -b --factory-startup --python-exit-code 1 -P blender_tests/test_exact.py -- \
         --fixtures DIR --mode basis|per-frame

@@ -221,9 +221,9 @@ def inside_install(a):
     ref = gdpnet.bake.resample(ref, model.fps, 24.0)
     rest = head["vertices"].astype(np.float64)
     # blender_tests/mesh_eval.py by its path: the repository stays off sys.path here.
-    spec = importlib.util.spec_from_file_location("mesh_eval", os.path.join(HERE, "mesh_eval.py"))
-    mesh_eval = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mesh_eval)
+    found = importlib.util.spec_from_file_location("mesh_eval", os.path.join(HERE, "mesh_eval.py"))
+    mesh_eval = importlib.util.module_from_spec(found)
+    found.loader.exec_module(mesh_eval)
     worst, moved = mesh_eval.deviation(obj, ref, start, rest)
     check(moved > 1e-3, f"the evaluated mesh moves at most {moved:.3g} m over the bake")
     check(worst <= 1e-5, f"the evaluated mesh differs from the prediction by up to {worst:.3g} m")

@@ -67,8 +67,11 @@ def png_size(path):
     return struct.unpack(">II", head[16:24])
 
 
-def expected(audio, rate, template, style=None):
+def expected(audio, rate, template, style="mean"):
+    """The prediction resampled to ``rate``; style "mean" (the command's default): equal weights."""
     model = gdpnet.Model.load(FX("head.safetensors"))
+    if isinstance(style, str) and style == "mean":
+        style = np.full(len(model.identity_names), 1.0 / len(model.identity_names), np.float32)
     v = model.predict(gdpnet.audio_features(audio, fps=model.fps), template, style=style)
     return core.resample(v, model.fps, rate)
 

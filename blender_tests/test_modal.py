@@ -38,7 +38,7 @@ def finish(failure=None):
     else:
         print("PASS test_modal", flush=True)
     shutil.rmtree(TMP, ignore_errors=True)
-    os._exit(1 if failure else 0)  # a window session has no clean exit code otherwise
+    os._exit(1 if failure else 0)  # Blender with a window has no clean exit code otherwise
 
 
 def setup():

@@ -66,9 +66,10 @@ def _smile(frame):
     return h.compat.assigned_fcurves(key.animation_data)[0].evaluate(frame)
 
 
-def _check_prediction(obj, rec, style=None):
-    """Evaluated mesh == prediction + the user's animated smile key + their blink key at
-    its value (their blink track is muted), at every frame."""
+def _check_prediction(obj, rec, style="mean"):
+    """Evaluated mesh == prediction (in ``style``, default the mean style, as the bake's)
+    + the user's animated smile key + their blink key at its value (their blink track is
+    muted), at every frame."""
     key = obj.data.shape_keys
     rest = h.key_data(key.key_blocks["Basis"]).reshape(-1, 3)
     smile = h.key_data(key.key_blocks["smile"]).reshape(-1, 3) - rest
@@ -190,7 +191,7 @@ def test_operators_use_the_panel_settings():
         h.check([w.name for w in s.style_weights] == ["alice", "bob", "carol"], "style weights not listed")
         s.audio_path = FX.speech
         s.style = "__MIX__"
-        s.style_weights["alice"].weight, s.style_weights["carol"].weight = 1.0, 1.0
+        s.style_weights["bob"].weight = 0.0
         s.mode, s.start_frame, s.fit_range = "PER_FRAME", 5, False
         h.check(bpy.ops.gdpnet.bake() == {"FINISHED"}, "bake operator")
         rec = h.gdpnet_blender.record(obj)
@@ -202,6 +203,42 @@ def test_operators_use_the_panel_settings():
         # with no window, invoking runs execute() (headless scripts may use INVOKE_DEFAULT)
         h.check(bpy.ops.gdpnet.bake("INVOKE_DEFAULT") == {"FINISHED"}, "invoke without a window")
         h.check(h.gdpnet_blender.record(obj)["start_frame"] == 5, "invoked bake")
+    finally:
+        h.gdpnet_blender.unregister()
+
+
+def _is_mean(style):
+    return sorted(style) == ["alice", "bob", "carol"] and all(abs(w - 1 / 3) < 1e-6 for w in style.values())
+
+
+def test_default_style_is_the_mean():
+    """No style given is the mean style (equal weights over the identities): in the
+    scripting call, the panel's Style menu and its Mix weights, and the Bake operator."""
+    obj = h.demo_head()
+    frames = (1, 10, 30)
+    rec = h.gdpnet_blender.bake(obj, FX.model, audio=FX.speech, start_frame=1, add_sound=False)
+    h.check(_is_mean(rec["style"]), f"style of a bake with no style: {rec['style']}")
+    default = [h.evaluated(obj, f) for f in frames]
+    ref = h.expected(FX.model, h.gdpnet.demo_head()["vertices"], 24.0, style="mean", audio=FX.speech)
+    err, at = h.max_error(obj, ref, 1)
+    h.check(err <= h.TOL, f"no style: max error {err:.3g} m at frame {at} against the mean style")
+    first = h.expected(FX.model, h.gdpnet.demo_head()["vertices"], 24.0, style=0, audio=FX.speech)
+    h.check(np.abs(first - ref).max() > 1e-4, "the first identity and the mean hardly differ: the test would "
+                                              "not see the wrong default")
+    h.gdpnet_blender.bake(obj, FX.model, audio=FX.speech, start_frame=1, add_sound=False, style="mean")
+    for f, co in zip(frames, default):
+        h.check(np.array_equal(h.evaluated(obj, f), co), f"frame {f}: no style and style='mean' differ")
+    h.gdpnet_blender.clear(obj)
+    h.gdpnet_blender.register()
+    try:
+        s = bpy.context.scene.gdpnet
+        s.model_path, s.audio_path, s.start_frame, s.add_sound = FX.model, FX.speech, 1, False
+        h.check(s.style == "__MEAN__", f"the panel's style starts at {s.style!r}")
+        h.check([w.weight for w in s.style_weights] == [1.0, 1.0, 1.0], "the Mix does not start as the mean")
+        h.check(bpy.ops.gdpnet.bake() == {"FINISHED"}, "bake operator")
+        h.check(_is_mean(h.gdpnet_blender.record(obj)["style"]), "the operator's default style")
+        for f, co in zip(frames, default):
+            h.check(np.array_equal(h.evaluated(obj, f), co), f"frame {f}: the operator's default differs")
     finally:
         h.gdpnet_blender.unregister()
 

@@ -8,6 +8,9 @@ Bake button and the headless command, see docs/blender.md):
                         style="FaceTalk_170728_03272_TA", start_frame=1)
     gdpnet_blender.clear(obj)
 
+Without ``style`` the bake uses the mean style (equal weights over the model's identities),
+as the panel and the headless command do.
+
 The maths (prediction, resampling, the layout of the keys) is gdpnet.bake, which runs
 without Blender; this package only writes Blender data.
 """

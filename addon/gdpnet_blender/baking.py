@@ -1,5 +1,19 @@
 """Writing a bake into Blender data (the bpy half; the plan comes from gdpnet.bake).
 
+Every bake, from the panel (both the Bake button's interactive path and its execute
+path), the headless command and the scripting call, goes through the same two steps:
+
+1. **prepare**: ``read_inputs`` checks the object and reads what the bake needs from
+   Blender (the rest shape, the scene's rate and start frame) on the main thread; its
+   ``BakeInputs.plan`` loads the model and the speech input, predicts and lays out the bake
+   (gdpnet.bake.plan_bake) without touching Blender data, so it may run in a thread.
+   ``prepare`` runs both in a row; ``BackgroundPrediction`` runs the second in a thread.
+2. **apply**: writes the plan. The parts every mode shares are here: the ownership record,
+   the rollback on failure or cancel, the Action, the NLA track, the sound strip and the
+   re-bake swap. The shape keys and their F-curves come from the mode's writer
+   (``WRITERS[plan.mode]``, a ``Writer``: ``BasisWriter``, ``PerFrameWriter``), which
+   yields them in chunks; progress is reported and cancel polled after each chunk.
+
 What a bake owns, and nothing else is ever changed or removed:
 
 * shape keys named ``gdpnet:...`` that it created, listed in the record;
@@ -16,12 +30,16 @@ The record is a JSON string in the custom property ``gdpnet_bake`` of the mesh's
 datablock. A re-bake first writes the new bake completely, then removes the previous
 one and gives the new data the plain names; a failure or cancellation before that
 removes what the new bake had created, so the scene is as before.
+
+The style defaults to the mean style (``MEAN_STYLE``: equal weights over the model's
+identities), here, in the panel and in the headless command.
 """
 from __future__ import annotations
 
 import json
 import math
 import threading
+from dataclasses import dataclass
 
 import bpy
 import numpy as np
@@ -36,6 +54,7 @@ STRIP = "gdpnet:audio"
 GROUP = "GDPnet"
 LINEAR = 1  # keyframe interpolation enum value of 'LINEAR' (CONSTANT 0, LINEAR 1, BEZIER 2)
 CHUNK = 64  # per-frame keys written per batch (progress and cancel between batches)
+MEAN_STYLE = "mean"  # gdpnet.bake.MEAN_STYLE: equal weights over the model's identities
 
 
 def scene_fps(scene) -> float:
@@ -86,42 +105,70 @@ def record(obj):
         return None
 
 
-def prepare(obj, *, model, audio=None, features=None, subject=None, sentence=None, style=None,
-            mode="basis", start_frame=None, scene=None, threads=0, progress=None, cancel=None):
-    """Validates and predicts (nothing is written): returns a gdpnet.bake.BakePlan."""
+# --- prepare: check, read, plan ------------------------------------------------------------
+
+@dataclass(frozen=True, eq=False)
+class BakeInputs:
+    """What a bake read from Blender (main thread) and the inputs it plans from.
+
+    ``plan()`` touches no Blender data: it may run in any thread."""
+    object_name: str
+    scene_name: str
+    template: np.ndarray  # (N, 3) rest shape of the object
+    request: dict         # the keywords of gdpnet.bake.plan_bake, template and callbacks aside
+
+    def plan(self, progress=None, cancel=None):
+        """Loads the model and the speech input, predicts and plans: a gdpnet.bake.BakePlan.
+        progress(done, total) in predicted model frames; cancel() -> True raises
+        gdpnet.Cancelled; BakeError for refused inputs."""
+        return core().plan_bake(template=self.template, progress=progress, cancel=cancel,
+                                **self.request)
+
+
+def read_inputs(obj, *, model, audio=None, features=None, subject=None, sentence=None,
+                style=MEAN_STYLE, mode="basis", start_frame=None, scene=None,
+                threads=0) -> BakeInputs:
+    """The first half of prepare, on the main thread: checks the object and the mode, reads
+    the rest shape and the scene's rate (and start frame, the default ``start_frame``).
+    ``style=None`` is the default, the mean style. Raises BakeError naming the problem."""
     scene = scene or bpy.context.scene
     check_object(obj)
-    return core().plan_bake(
-        model, rest_shape(obj), audio=audio, features=features, subject=subject, sentence=sentence,
-        style=style, scene_fps=scene_fps(scene),
-        start_frame=scene.frame_start if start_frame is None else start_frame, mode=mode,
-        threads=threads, progress=progress, cancel=cancel)
+    if mode not in WRITERS:
+        raise core().BakeError(f"bake mode '{mode}' is not one of {', '.join(WRITERS)}")
+    return BakeInputs(
+        object_name=obj.name, scene_name=scene.name, template=rest_shape(obj),
+        request=dict(model=model, audio=audio, features=features, subject=subject,
+                     sentence=sentence, style=MEAN_STYLE if style is None else style,
+                     scene_fps=scene_fps(scene),
+                     start_frame=scene.frame_start if start_frame is None else start_frame,
+                     mode=mode, threads=threads))
+
+
+def prepare(obj, *, progress=None, cancel=None, **request):
+    """Checks, reads and predicts (nothing is written): returns a gdpnet.bake.BakePlan for
+    ``apply``. The keywords are read_inputs' (model=, audio= or features=, subject=,
+    sentence=, style=, mode=, start_frame=, scene=, threads=); progress(done, total) and
+    cancel() as in BakeInputs.plan."""
+    return read_inputs(obj, **request).plan(progress, cancel)
 
 
 class BackgroundPrediction:
-    """The prediction half of a bake, run in a background thread (the interactive Bake:
-    the native core releases the GIL, so Blender stays responsive). The rest shape and the
-    scene's rate are read here, on the main thread; the thread touches no Blender data.
-    Poll ``finished`` / ``fraction``, ``cancel()`` to stop, then take ``plan()`` and write it
-    with ``apply`` on the main thread."""
+    """``prepare`` with its prediction in a background thread (the interactive Bake: the
+    native core releases the GIL, so Blender stays responsive). ``read_inputs`` runs here,
+    on the main thread, and refuses a wrong object at once; the thread runs
+    ``BakeInputs.plan`` and touches no Blender data. Poll ``finished`` / ``fraction``,
+    ``cancel()`` to stop, then take ``plan()`` and write it with ``apply`` on the main
+    thread. The keywords are read_inputs'."""
 
-    def __init__(self, obj, *, model, audio=None, features=None, subject=None, sentence=None,
-                 style=None, mode="basis", start_frame=None, scene=None, threads=0):
-        scene = scene or bpy.context.scene
-        check_object(obj)
-        self.object_name, self.scene_name = obj.name, scene.name
+    def __init__(self, obj, **request):
+        inputs = read_inputs(obj, **request)
+        self.object_name, self.scene_name = inputs.object_name, inputs.scene_name
         self.done, self.total, self.cancelled = 0, 1, False
         self._result = None
-        kw = dict(audio=audio, features=features, subject=subject, sentence=sentence, style=style,
-                  scene_fps=scene_fps(scene),
-                  start_frame=scene.frame_start if start_frame is None else start_frame, mode=mode,
-                  threads=threads)
-        template = rest_shape(obj)
 
         def work():
             try:
-                self._result = ("ok", core().plan_bake(model, template, progress=self._progress,
-                                                       cancel=lambda: self.cancelled, **kw))
+                self._result = ("ok", inputs.plan(self._progress, lambda: self.cancelled))
             except BaseException as exc:  # handed to the main thread by plan()
                 self._result = ("error", exc)
 
@@ -165,6 +212,106 @@ class BackgroundPrediction:
         return value
 
 
+# --- the writers: one per bake mode --------------------------------------------------------
+
+class Writer:
+    """The mode-specific half of apply: which shape keys a bake mode makes and the F-curve
+    that drives each (the modes are described in gdpnet.bake's module docstring).
+
+    A writer touches no Blender data. apply() creates the keys and F-curves from what
+    ``keys()`` and ``fcurves()`` yield, one chunk (a list) at a time, and after each chunk
+    reports progress (2 * num_keys() steps in all) and polls cancel. ``mode`` is the mode's
+    name (one of gdpnet.bake.MODES, the key in WRITERS); ``label`` and ``description`` are
+    its entry in the panel's Mode menu.
+    """
+    mode = label = description = ""
+
+    def __init__(self, plan):
+        self.plan = plan
+        self.prefix = core().KEY_PREFIX
+
+    def num_keys(self) -> int:
+        """How many shape keys the bake makes."""
+        raise NotImplementedError
+
+    def keys(self):
+        """Yields chunks of (name, (N, 3) float32 positions): the shape keys, in order."""
+        raise NotImplementedError
+
+    def fcurves(self):
+        """Yields chunks of keyframes, interleaved (frame, value) float32 pairs as in
+        keyframe_points' 'co': one F-curve per shape key, in the order of keys()."""
+        raise NotImplementedError
+
+
+class BasisWriter(Writer):
+    """An offset key (template + bias) at 1 over the whole bake, and one key per basis
+    column k (template + basis[:, k] * s_k) whose F-curve holds c_jk / s_k at every frame."""
+    mode = "basis"
+    label = "Basis keys"
+    description = ("one shape key per basis column plus an offset key, driven by F-curves: "
+                   "compact and exact")
+
+    def num_keys(self):
+        return self.plan.basis.shape[1] + 1
+
+    def keys(self):
+        p = self.plan
+        yield [(f"{self.prefix}offset", p.offset_key())] + \
+            [(f"{self.prefix}c{k:02d}", co) for k, co in enumerate(p.column_keys())]
+
+    def fcurves(self):
+        p = self.plan
+        frames, values = p.frames(), p.key_values()
+        keyframe_co = core().keyframe_co
+        yield [keyframe_co(np.array([frames[0], frames[-1]]), np.ones(2))] + \
+            [keyframe_co(frames, values[:, k]) for k in range(values.shape[1])]
+
+
+class PerFrameWriter(Writer):
+    """One key per scene frame holding that frame's vertices, keyed to 1 on its frame and
+    0 on the frames either side; CHUNK keys at a time."""
+    mode = "per-frame"
+    label = "Per-frame keys"
+    description = "one shape key per frame, each at 1 on its own frame"
+
+    def num_keys(self):
+        return self.plan.num_frames
+
+    def _chunks(self):
+        n = self.plan.num_frames
+        return ((j0, min(j0 + CHUNK, n)) for j0 in range(0, n, CHUNK))
+
+    def keys(self):
+        frames = self.plan.frames()
+        for j0, j1 in self._chunks():
+            block = self.plan.frame_vertices(j0, j1)
+            yield [(f"{self.prefix}frame {int(frames[j])}", co) for j, co in enumerate(block, j0)]
+
+    def fcurves(self):
+        frames = self.plan.frames()
+        for j0, j1 in self._chunks():
+            co = np.zeros((j1 - j0, 3, 2), np.float32)
+            co[:, :, 0] = frames[j0:j1, None] + np.array((-1.0, 0.0, 1.0))
+            co[:, :, 1] = (0.0, 1.0, 0.0)
+            yield list(co.reshape(j1 - j0, 6))
+
+
+#: The bake modes, by name: a new mode is one Writer subclass and its entry here (and its
+#: name in gdpnet.bake.MODES, which plan_bake checks). The panel's Mode menu lists them.
+WRITERS = {w.mode: w for w in (BasisWriter, PerFrameWriter)}
+
+
+def writer_for(plan) -> Writer:
+    """The writer of ``plan``'s mode (BakeError for a mode with none)."""
+    cls = WRITERS.get(plan.mode)
+    if cls is None:
+        raise core().BakeError(f"bake mode '{plan.mode}' is not one of {', '.join(WRITERS)}")
+    return cls(plan)
+
+
+# --- apply: the parts every mode shares ----------------------------------------------------
+
 def _path(name: str) -> str:
     return f'key_blocks["{bpy.utils.escape_identifier(name)}"].value'
 
@@ -177,6 +324,19 @@ def _fcurve(owner, name, co):
     points.foreach_set("interpolation", np.full(len(co) // 2, LINEAR, np.int32))
     fc.update()
     return fc
+
+
+def _add_key(obj, basis, name, co, undo):
+    """A new shape key relative to ``basis`` holding ``co``, at value 0 with sliders
+    [-1, 1]; returns the name Blender gave it (``name``, or ``name.001`` while the previous
+    bake still has it)."""
+    kb = obj.shape_key_add(name=name, from_mix=False)
+    undo.keys.append(kb.name)
+    kb.relative_key = basis
+    kb.data.foreach_set("co", co.reshape(-1))
+    kb.slider_min, kb.slider_max = -1.0, 1.0
+    kb.value = 0.0
+    return kb.name
 
 
 def _free_channel(scene, start, length, ignore):
@@ -261,12 +421,38 @@ def _remove(obj, rec, keep_record=False):
     return channel
 
 
+def _sound_strip(scene, plan, old, undo, owner, pack_audio, warnings):
+    """The sound strip of the bake's audio at its start frame, on a free channel; None
+    (and a warning) where there is no audio or this Blender cannot load sounds."""
+    if not plan.audio:
+        warnings.append("no sound strip: the input was a feature file, not audio")
+        return None
+    if not _compat.has_audio():
+        warnings.append("no sound strip: this Blender was built without audio support (Audaspace)")
+        return None
+    if scene.sequence_editor is None:
+        scene.sequence_editor_create()
+        undo.sequence_editor = True
+    length = int(math.ceil(plan.duration_s * scene_fps(scene)))
+    ignore = {old["strip"]["name"]} if old and old.get("strip") else set()
+    free = _free_channel(scene, plan.start_frame, length, ignore)
+    sound = _compat.strips(scene).new_sound(STRIP, plan.audio, free, plan.start_frame)
+    undo.strip = sound.name
+    sound[OWNER] = owner
+    if pack_audio:
+        sound.sound.pack()
+    return sound
+
+
 def apply(obj, plan, *, scene=None, add_sound=True, fit_range=False, pack_audio=False,
           progress=None, cancel=None) -> dict:
     """Writes ``plan`` onto ``obj``, replacing its previous bake; returns the new record.
 
-    progress(done, total) reports written keys and F-curves; cancel() -> True stops with
-    gdpnet.Cancelled and leaves the scene as it was.
+    The shape keys and their F-curves come from the writer of the plan's mode (WRITERS);
+    the Basis (when the mesh has none), the Action, the NLA track, the sound strip, the
+    record and the swap with the previous bake are done here for every mode.
+    progress(done, total) reports written keys and F-curves, after each chunk of the
+    writer; cancel() -> True stops with gdpnet.Cancelled and leaves the scene as it was.
     """
     g = gdpnet()
     scene = scene or bpy.context.scene
@@ -274,13 +460,12 @@ def apply(obj, plan, *, scene=None, add_sound=True, fit_range=False, pack_audio=
     rest = rest_shape(obj)
     if rest.shape != plan.template.shape or not np.array_equal(rest, plan.template):
         raise core().BakeError(f"the rest shape of '{obj.name}' changed since the bake was planned")
+    writer = writer_for(plan)
     warnings = []
     prefix = core().KEY_PREFIX
     old = record(obj)
     undo = _Undo(obj, scene)
-    per_frame = plan.mode == "per-frame"
-    n_keys = plan.num_frames if per_frame else plan.basis.shape[1] + 1
-    total, done = 2 * n_keys, 0
+    total, done = 2 * writer.num_keys(), 0
 
     def step(n):
         nonlocal done
@@ -295,53 +480,24 @@ def apply(obj, plan, *, scene=None, add_sound=True, fit_range=False, pack_audio=
             obj.shape_key_add(name="Basis", from_mix=False)
             undo.basis = True
         key = obj.data.shape_keys
-        basis = key.reference_key
-        wanted = []  # (wanted name, created name)
-
-        def add_key(name, co):
-            kb = obj.shape_key_add(name=name, from_mix=False)
-            undo.keys.append(kb.name)
-            wanted.append((name, kb.name))
-            kb.relative_key = basis
-            kb.data.foreach_set("co", co.reshape(-1))
-            kb.slider_min, kb.slider_max = -1.0, 1.0
-            kb.value = 0.0
-            return kb
-
-        frames = plan.frames()
-        if per_frame:
-            for j0 in range(0, plan.num_frames, CHUNK):
-                block = plan.frame_vertices(j0, min(j0 + CHUNK, plan.num_frames))
-                for j, co in enumerate(block, j0):
-                    add_key(f"{prefix}frame {int(frames[j])}", co)
-                step(len(block))
-        else:
-            add_key(f"{prefix}offset", plan.offset_key())
-            for k, co in enumerate(plan.column_keys()):
-                add_key(f"{prefix}c{k:02d}", co)
-            step(n_keys)
+        made = []  # (wanted name, name Blender gave), in key order
+        for chunk in writer.keys():
+            made += [(name, _add_key(obj, key.reference_key, name, co, undo)) for name, co in chunk]
+            step(len(chunk))
 
         # on layered Actions (4.4+) through a slot for the Key datablock
         action, slot = _compat.new_action(f"{prefix}{obj.name}", "KEY", key.name)
         undo.action = action.name
         action[OWNER] = obj.name
         curves = _compat.fcurve_owner(action, slot)
-        if per_frame:
-            co = np.zeros((3, 2), np.float32)
-            co[:, 1] = (0.0, 1.0, 0.0)
-            for j, (_, name) in enumerate(wanted):
-                co[:, 0] = frames[j] + np.array((-1.0, 0.0, 1.0))
-                _fcurve(curves, name, co.reshape(-1))
-                if j % CHUNK == CHUNK - 1:
-                    step(CHUNK)
-            step(n_keys % CHUNK)
-        else:
-            values = plan.key_values()
-            ends = np.array([frames[0], frames[-1]])
-            _fcurve(curves, wanted[0][1], core().keyframe_co(ends, np.ones(2)))
-            for k, (_, name) in enumerate(wanted[1:]):
-                _fcurve(curves, name, core().keyframe_co(frames, values[:, k]))
-            step(n_keys)
+        written = 0
+        for chunk in writer.fcurves():
+            for co in chunk:
+                _fcurve(curves, made[written][1], co)
+                written += 1
+            step(len(chunk))
+        if written != len(made):
+            raise RuntimeError(f"{type(writer).__name__} wrote {written} F-curves for {len(made)} shape keys")
 
         ad = key.animation_data or key.animation_data_create()
         track = ad.nla_tracks.new()
@@ -351,23 +507,7 @@ def apply(obj, plan, *, scene=None, add_sound=True, fit_range=False, pack_audio=
         strip.extrapolation = "HOLD"
         strip.blend_type = "REPLACE"
 
-        sound = None
-        if add_sound and plan.audio and not _compat.has_audio():
-            warnings.append("no sound strip: this Blender was built without audio support (Audaspace)")
-        elif add_sound and plan.audio:
-            if scene.sequence_editor is None:
-                scene.sequence_editor_create()
-                undo.sequence_editor = True
-            length = int(math.ceil(plan.duration_s * scene_fps(scene)))
-            ignore = {old["strip"]["name"]} if old and old.get("strip") else set()
-            free = _free_channel(scene, plan.start_frame, length, ignore)
-            sound = _compat.strips(scene).new_sound(STRIP, plan.audio, free, plan.start_frame)
-            undo.strip = sound.name
-            sound[OWNER] = obj.name
-            if pack_audio:
-                sound.sound.pack()
-        elif add_sound:
-            warnings.append("no sound strip: the input was a feature file, not audio")
+        sound = _sound_strip(scene, plan, old, undo, obj.name, pack_audio, warnings) if add_sound else None
     except BaseException:
         undo.rollback()
         raise
@@ -375,9 +515,9 @@ def apply(obj, plan, *, scene=None, add_sound=True, fit_range=False, pack_audio=
     # Commit: the previous bake goes, the new data takes the plain names.
     channel = _remove(obj, old, keep_record=True)
     final = []
-    for name, made in wanted:
-        kb = key.key_blocks[made]
-        if made != name and key.key_blocks.get(name) is None:
+    for name, given in made:
+        kb = key.key_blocks[given]
+        if given != name and key.key_blocks.get(name) is None:
             kb.name = name  # Blender renames the F-curve paths with it
         final.append(kb.name)
     for fc, name in zip(curves.fcurves, final):
@@ -405,20 +545,24 @@ def apply(obj, plan, *, scene=None, add_sound=True, fit_range=False, pack_audio=
     return rec
 
 
-def bake(obj, model, *, audio=None, features=None, subject=None, sentence=None, style=None,
-         mode="basis", start_frame=None, scene=None, add_sound=True, fit_range=False,
-         pack_audio=False, threads=0, progress=None, cancel=None) -> dict:
+def bake(obj, model, *, scene=None, add_sound=True, fit_range=False, pack_audio=False,
+         progress=None, cancel=None, **request) -> dict:
     """Bakes the animation predicted for ``audio`` (or ``features``) onto the mesh object
-    ``obj``; one call does what the panel's Bake button does. Returns the bake's record.
+    ``obj``: prepare, then apply; one call does what the panel's Bake button does. Returns
+    the bake's record.
 
     model        path of a model file (or a loaded gdpnet.Model)
     audio        WAV/FLAC/OGG file (native-feature models); or features: .npy windows or
                  VOCA's DeepSpeech .pkl (subject/sentence choose a clip in a .pkl)
-    style        identity name or index, "name=w, name=w", {name: weight} or S weights
-    mode         "basis" (K column keys + offset key, F-curves) or "per-frame"
+    style        identity name or index, "mean" (equal weights; the default),
+                 "name=w, name=w", {name: weight} or S weights
+    mode         a key of WRITERS: "basis" (K column keys + offset key, F-curves) or
+                 "per-frame" (default: basis)
     start_frame  scene frame of the audio's start (default: the scene's start frame)
+    threads      prediction threads (0: all cores)
     add_sound    place the audio as sound strip "gdpnet:audio" at start_frame
     fit_range    set the scene's frame range to the bake
+    pack_audio   pack the audio into the .blend
     progress     progress(fraction 0..1); cancel() -> True cancels (gdpnet.Cancelled)
 
     Raises gdpnet.bake.BakeError (a ValueError) with a message for refused inputs; on any
@@ -434,9 +578,7 @@ def bake(obj, model, *, audio=None, features=None, subject=None, sentence=None, 
         if progress is not None:
             progress(0.8 + 0.2 * done / max(total, 1))
 
-    plan = prepare(obj, model=model, audio=audio, features=features, subject=subject,
-                   sentence=sentence, style=style, mode=mode, start_frame=start_frame, scene=scene,
-                   threads=threads, progress=predict_progress, cancel=cancel)
+    plan = prepare(obj, model=model, scene=scene, progress=predict_progress, cancel=cancel, **request)
     return apply(obj, plan, scene=scene, add_sound=add_sound, fit_range=fit_range,
                  pack_audio=pack_audio, progress=write_progress, cancel=cancel)
 

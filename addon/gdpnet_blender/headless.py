@@ -76,8 +76,10 @@ def build_parser():
                         "by the object's rotation; the vertex data keeps the model's coordinates)")
     p.add_argument("--out", required=True,
                    help="output .blend (one clip) or output folder (several clips: <clip>.blend each)")
-    p.add_argument("--mode", choices=B.MODES, default="basis", help="bake mode (default basis)")
-    p.add_argument("--style", help="identity name or index, 'mean' (equal weights), or a mix 'name=w,name=w' (default: the first)")
+    p.add_argument("--mode", choices=list(baking.WRITERS), default="basis", help="bake mode (default: basis)")
+    p.add_argument("--style", default=baking.MEAN_STYLE,
+                   help="identity name or index, 'mean' (equal weights over the model's identities), or a "
+                        "mix 'name=w,name=w' (default: mean)")
     p.add_argument("--fps", help="scene frame rate: 24, 25, 29.97, 30000/1001, ... (default: the scene's)")
     p.add_argument("--start-frame", type=int, help="frame where the audio starts (default: the scene's start)")
     p.add_argument("--no-sound", action="store_true", help="no sound strip")

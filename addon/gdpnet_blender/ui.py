@@ -12,6 +12,10 @@ from ._deps import core, gdpnet
 
 MIX = "__MIX__"
 NONE = "__NONE__"
+MEAN = "__MEAN__"
+# Item numbers of the Style menu: identity i is i and Mix is the number of identities (what
+# a saved .blend holds for them); Mean, the default, and the no-model item have their own.
+MEAN_NUMBER = 1 << 16
 
 # --- model information for the panel (cached by path, size and mtime) --------------------
 
@@ -47,12 +51,14 @@ def model_info(path):
 
 
 def _style_items(self, context):
-    info = model_info(self.model_path)
-    items = [(n, n, f"speaking style of {n}") for n in info.get("names", [])]
-    if items:
-        items.append((MIX, "Mix", "a weighted mix of the model's speaking styles"))
+    names = model_info(self.model_path).get("names", [])
+    if names:
+        items = [(MEAN, "Mean", "equal weights over the model's speaking styles (the default)", "",
+                  MEAN_NUMBER)]
+        items += [(n, n, f"speaking style of {n}", "", i) for i, n in enumerate(names)]
+        items.append((MIX, "Mix", "a weighted mix of the model's speaking styles", "", len(names)))
     else:
-        items = [(NONE, "(no model)", "load a model file to choose a style")]
+        items = [(NONE, "(no model)", "load a model file to choose a style", "", MEAN_NUMBER)]
     _enum_items[:] = items
     return _enum_items
 
@@ -64,7 +70,17 @@ def _model_changed(self, context):
     for n in names:
         w = self.style_weights.add()
         w.name = n
-        w.weight = old.get(n, 1.0 if not old and n == names[0] else 0.0)
+        w.weight = old.get(n, 0.0 if old else 1.0)  # a new model's mix starts as the mean
+
+
+def _mode_id(mode):
+    """The Mode menu's identifier of a bake mode: "per-frame" -> "PER_FRAME"."""
+    return mode.upper().replace("-", "_")
+
+
+# The Mode menu: one item per writer of baking.WRITERS, in its order (Basis keys first).
+MODE_ITEMS = [(_mode_id(m), w.label, w.description) for m, w in baking.WRITERS.items()]
+MODES = {_mode_id(m): m for m in baking.WRITERS}
 
 
 class GDPNET_PG_style_weight(bpy.types.PropertyGroup):
@@ -84,13 +100,11 @@ class GDPNET_PG_settings(bpy.types.PropertyGroup):
                                   description=".npy windows (F, 16, D) or processed_audio_deepspeech.pkl")
     subject: StringProperty(name="Subject", description="subject in a .pkl file (empty: the only one)")
     sentence: StringProperty(name="Sentence", description="sentence in a .pkl file (empty: the only one)")
-    style: EnumProperty(name="Style", items=_style_items, description="speaking style (model identity)")
+    style: EnumProperty(name="Style", items=_style_items, default=MEAN_NUMBER,
+                        description="speaking style: Mean (equal weights), one of the model's identities "
+                                    "or a Mix (default: mean)")
     style_weights: CollectionProperty(type=GDPNET_PG_style_weight)
-    mode: EnumProperty(name="Mode", items=(
-        ("BASIS", "Basis keys", "one shape key per basis column plus an offset key, driven by F-curves: "
-                               "compact and exact"),
-        ("PER_FRAME", "Per-frame keys", "one shape key per frame, each at 1 on its own frame")),
-        default="BASIS")
+    mode: EnumProperty(name="Mode", items=MODE_ITEMS, default=_mode_id("basis"))
     start_frame: IntProperty(name="Start Frame", default=1, description="frame where the audio starts")
     add_sound: BoolProperty(name="Add Sound Strip", default=True,
                             description="place the audio in the sequencer at the start frame")
@@ -102,8 +116,8 @@ def bake_options(settings) -> dict:
     """The keyword arguments of baking.bake for the panel's settings."""
     if settings.style == MIX:
         style = {w.name: w.weight for w in settings.style_weights}
-    elif settings.style == NONE:
-        style = None
+    elif settings.style in (MEAN, NONE):
+        style = baking.MEAN_STYLE
     else:
         style = settings.style
     audio = features = None
@@ -113,7 +127,7 @@ def bake_options(settings) -> dict:
         features = _abspath(settings.features_path)
     return dict(model=_abspath(settings.model_path), audio=audio, features=features,
                 subject=settings.subject or None, sentence=settings.sentence or None, style=style,
-                mode="per-frame" if settings.mode == "PER_FRAME" else "basis",
+                mode=MODES[settings.mode],
                 start_frame=settings.start_frame)
 
 
@@ -141,7 +155,8 @@ class GDPNET_OT_bake(bpy.types.Operator):
         return opts, dict(add_sound=s.add_sound, fit_range=s.fit_range)
 
     def execute(self, context):
-        """Runs the whole bake at once (headless too); progress on the window manager."""
+        """Runs the whole bake at once, baking.bake: prepare, then apply (headless too);
+        progress on the window manager."""
         try:
             g = gdpnet()
         except ImportError as exc:
@@ -164,17 +179,16 @@ class GDPNET_OT_bake(bpy.types.Operator):
         _report_record(self, rec)
         return {"FINISHED"}
 
-    # Interactive: predict in a thread (baking.BackgroundPrediction), Esc cancels; the
-    # Blender data is written on the main thread when the prediction is done.
+    # Interactive: the same prepare with its prediction in a thread
+    # (baking.BackgroundPrediction), Esc cancels; the plan is written with baking.apply on
+    # the main thread when the prediction is done.
     def invoke(self, context, event):
         if context.window is None:
             return self.execute(context)
         opts, self._write = self._options(context)
         try:
             self._g = gdpnet()
-            model = opts.pop("model")
-            self._job = baking.BackgroundPrediction(context.active_object, model=model,
-                                                    scene=context.scene, **opts)
+            self._job = baking.BackgroundPrediction(context.active_object, scene=context.scene, **opts)
         except (ImportError, ValueError) as exc:
             self.report({"ERROR"}, str(exc))
             return {"CANCELLED"}
