@@ -20,16 +20,19 @@ from __future__ import annotations
 
 import json
 import os
-import sys
 import time
+from dataclasses import replace
 from typing import Callable, Dict, List, Optional
 
 import numpy as np
 
 from . import _native as nat
+from . import console, frontends, geometry, training, vocaset
 from . import experiment as ex
-from . import geometry, vocaset
-from .training import make_configs
+from .experiment import evaluate_baseline, mean_displacement_baseline  # noqa: F401  (ablation's names)
+
+#: The ablation's front end: features computed from the corpus's audio.
+FRONT_END = frontends.NATIVE
 
 COMPONENTS = {  # variant -> (HSIC, Huber, dense, attention), the paper's Table 1 columns
     "a": (False, False, False, False), "b": (True, False, False, False), "c": (False, True, False, False),
@@ -37,40 +40,17 @@ COMPONENTS = {  # variant -> (HSIC, Huber, dense, attention), the paper's Table 
 }
 
 
-def _say(msg: str) -> None:
-    print(msg, file=sys.stderr, flush=True)
-
-
-def mean_displacement_baseline(ds: vocaset.VocaSet) -> np.ndarray:
-    """Mean over the training split's frames of (vertices - the speaker's template): (N, 3)."""
-    acc, frames = np.zeros((ds.num_vertices, 3), np.float64), 0
-    for subj, sent in ds.available("train"):
-        v = ds.sentence_vertices(subj, sent)
-        acc += (np.asarray(v, np.float64) - ds.templates[subj]).sum(0)
-        frames += len(v)
-    if frames == 0:
-        raise ValueError(f"{ds.root}: the training split has no frames")
-    return (acc / frames).astype(np.float32)
-
-
-def evaluate_baseline(ds: vocaset.VocaSet, split: str, mean_disp: np.ndarray, lips: np.ndarray) -> dict:
-    """The reference: every frame predicted as its speaker's template + ``mean_disp``."""
-    sums: Dict[str, dict] = {}
-    for subj, sent in ds.available(split):
-        gt = ds.sentence_vertices(subj, sent)
-        mve, lve = ex._errors(np.broadcast_to(ds.templates[subj] + mean_disp, gt.shape), gt, lips)
-        ex.accumulate(sums, subj, {"mve": mve, "lve": lve}, len(gt))
-    return ex.summarise(sums)
+_say = console.say
 
 
 def per_vertex_error(model, ds: vocaset.VocaSet, split: str, style=ex.MEAN_STYLE) -> np.ndarray:
     """Mean Euclidean error per vertex (mm) over a split's frames."""
-    fn = ex.native_features(ex.corpus_fps(ds)) if model.feature_type == nat.NATIVE_FEATURE_TYPE else None
+    source = ex.feature_source(ds, ex.model_front_end(model))
     acc, frames = np.zeros(ds.num_vertices), 0
     style = ex.resolve_style(model, style)
     for subj, sent in ds.available(split):
         gt = ds.sentence_vertices(subj, sent)
-        feats = ds.sentence_features(subj, sent, fn)
+        feats = ds.sentence_features(subj, sent, **source)
         f = min(len(gt), len(feats))
         pred = model.predict(feats[:f], ds.templates[subj], style=style)
         acc += np.linalg.norm(pred - gt[:f], axis=2).sum(0)
@@ -78,29 +58,27 @@ def per_vertex_error(model, ds: vocaset.VocaSet, split: str, style=ex.MEAN_STYLE
     return 1e3 * acc / frames
 
 
-def train_variant(variant: str, seed: int, ds: vocaset.VocaSet, train: dict, val: Optional[dict],
-                  epochs: int, threads: int, learning_rate: float, constraint: Optional[str],
-                  progress: Optional[Callable[[dict], None]] = None, lambda1: Optional[float] = None,
-                  augment: float = 0.0, absolute_eps: bool = False):
-    copies = train["features_augmented"].shape[0] if train.get("features_augmented") is not None and \
-        train["features_augmented"].ndim == 4 else 1
-    mc, tc = make_configs(variant, num_vertices=ds.num_vertices, feature_dim=train["features"].shape[2],
-                          num_identities=len(ds.train_subjects), feature_type=nat.NATIVE_FEATURE_TYPE,
-                          fps=ex.corpus_fps(ds), epochs=epochs, seed=seed, threads=threads)
-    if learning_rate:
-        tc.learning_rate = learning_rate
-    if lambda1 is not None:
-        tc.lambda1 = lambda1
-    tc.augment_probability = augment if "features_augmented" in train else 0.0
-    tc.augment_copies = copies
-    tc.adam_eps_relative = not absolute_eps
-    if constraint and tc.constraint in (nat.Constraint.HSIC, nat.Constraint.NORMALIZED_HSIC):
-        tc.constraint = nat.parse_constraint(constraint)
-    trainer = nat.Trainer(mc, tc, ds.train_subjects)
-    t0 = time.perf_counter()
-    trainer.initialize(train)
-    trainer.run(train, val, progress)
-    return trainer.model(), trainer.history, time.perf_counter() - t0, tc.constraint.name
+def base_spec(args) -> training.TrainSpec:
+    """What every run of the ablation shares: the arguments but variant and seed."""
+    return training.TrainSpec(epochs=args.epochs, threads=args.threads, learning_rate=args.learning_rate or None,
+                              lambda1=args.lambda1, feature_type=FRONT_END.name, augment_probability=args.augment,
+                              augment_copies=args.augment_copies, absolute_eps=args.absolute_eps)
+
+
+def variant_spec(base: training.TrainSpec, variant: str, seed: int, constraint: Optional[str]) -> training.TrainSpec:
+    """The run of ``variant`` with ``seed``. ``constraint`` replaces the normalised HSIC of
+    the HSIC variants (b, d, e, f) only: the variants without HSIC keep theirs, so that the
+    table still compares the components."""
+    hsic = training.variant_constraint(variant) in training.HSIC_CONSTRAINTS
+    return replace(base, variant=variant, seed=seed, constraint=constraint if hsic else None)
+
+
+def train_variant(train_spec: training.TrainSpec, ds: vocaset.VocaSet, train: dict, val: Optional[dict],
+                  progress: Optional[Callable[[dict], None]] = None) -> training.TrainResult:
+    """Trains one run on the shared arrays (features, augmented windows and latents
+    already in ``train``)."""
+    return training.run_training(train_spec, train, ds.train_subjects, validation=val, fps=ex.corpus_fps(ds),
+                                 progress=progress)
 
 
 def _fmt(values: List[float]) -> str:
@@ -229,18 +207,24 @@ def run(args) -> int:
     for v in variants:
         if v not in COMPONENTS:
             raise ValueError(f"unknown variant '{v}' (expected letters a-f)")
-    seeds = [int(s) for s in str(args.seeds).split(",") if s.strip()]
+    try:
+        seeds = [int(s) for s in str(args.seeds).split(",") if s.strip()]
+    except ValueError:
+        raise ValueError(f"--seeds '{args.seeds}': expected comma-separated integers, e.g. 0,1,2") from None
+    if not seeds:
+        raise ValueError("--seeds: no seed given")
     os.makedirs(os.path.join(args.out, "models"), exist_ok=True)
     ds = vocaset.VocaSet(args.data)
     lips = ex.lip_vertices(ds, args.lips)
+    base = base_spec(args)
     t0 = time.perf_counter()
-    train, tinfo = ex.load_split(ds, "train")
-    val, _ = ex.load_split(ds, "val")
+    train, tinfo = ex.load_split(ds, "train", FRONT_END)
+    val, _ = ex.load_split(ds, "val", FRONT_END)
     _say(f"ablation: data loaded in {time.perf_counter() - t0:.1f} s ({len(train['features'])} training frames)")
     aug_s = 0.0
-    if args.augment > 0:
-        aug_s = ex.add_augmentation(ds, train, tinfo, "native", args.augment, seed=seeds[0],
-                                    copies=args.augment_copies)
+    if base.augments:
+        aug_s = ex.add_augmentation(ds, train, tinfo, FRONT_END, args.augment, seed=seeds[0],
+                                    copies=args.augment_copies, progress=ex.augmentation_progress)
         _say(f"ablation: noise augmentation (p = {args.augment}, {args.augment_copies} copies) in {aug_s:.1f} s")
     geo = {}
     if any(COMPONENTS[v][0] or COMPONENTS[v][1] for v in variants):
@@ -261,9 +245,9 @@ def run(args) -> int:
                     _say(f"ablation ({v}) seed {seed}: epoch {p['epoch'] + 1}/{p['epochs']} loss {p['loss']:.3e} "
                          f"val {p['val_loss']:.3e} {p['seconds']:.0f} s")
 
-            model, history, secs, cname = train_variant(v, seed, ds, train, val, args.epochs, args.threads,
-                                                        args.learning_rate, args.constraint, progress,
-                                                        args.lambda1, args.augment, args.absolute_eps)
+            result = train_variant(variant_spec(base, v, seed, args.constraint), ds, train, val, progress)
+            model, secs = result.model, result.initialize_s + result.run_s
+            cname, history = result.train_config.constraint.name, result.history
             path = os.path.join(args.out, "models", f"variant_{v}_seed{seed}.safetensors")
             model.save(path)
             geo_s = geo.get("seconds", 0.0) if (COMPONENTS[v][0] or COMPONENTS[v][1]) else 0.0
@@ -346,8 +330,7 @@ def _faces_for(ds: vocaset.VocaSet, args) -> Optional[np.ndarray]:
     return None
 
 
-def add_parser(sub) -> None:
-    a = sub.add_parser("ablation", help="train variants a-f and write the paper's Tables 1 and 2")
+def add_arguments(a) -> None:
     a.add_argument("--data", required=True, help="VOCASET-format folder")
     a.add_argument("--out", required=True, help="report folder")
     a.add_argument("--variants", default="abcdef")
@@ -364,10 +347,9 @@ def add_parser(sub) -> None:
     a.add_argument("--evaluate-only", action="store_true",
                    help="evaluate the models of an existing report in --out again and rewrite its tables")
     a.add_argument("--absolute-eps", action="store_true",
-                   help="Adam's eps absolute (1e-8, as written for the paper's setting) instead of relative "
-                        "to the data's scale (docs/design.md)")
+                   help="Adam's eps absolute (1e-8, as docs/spec.md §4 writes it) instead of relative to the "
+                        "data's scale (docs/design.md)")
     a.add_argument("--augment", type=float, default=0.5,
                    help="noise augmentation probability for every variant (gdpnet.augment; 0 = off)")
     a.add_argument("--augment-copies", type=int, default=ex.AUGMENT_COPIES,
                    help=f"degraded renderings of every training sentence (default {ex.AUGMENT_COPIES})")
-    a.set_defaults(func=run)

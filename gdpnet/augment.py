@@ -15,12 +15,7 @@ the first copy and (seed, sentence number, copy) for the others:
 - ``babble``: another *training* speaker's sentence, looped to length, same SNR range;
 - ``impulses``: clicks, ``impulses_per_s`` per second at ``impulse_amplitude`` of full scale.
 
-and then its native log-mel windows are warped along the frequency axis by a factor
-drawn from ``warp`` (vocal tract length perturbation, Jaitly and Hinton 2013): formants
-move as they would for a shorter or longer vocal tract, which stands in for voices the
-corpus does not have. Off by default (``warp=(1, 1)``): on the validation speakers
-(0.88, 1.12) gave 0.062 mm clean and 0.075 mm noisy after 10 epochs of (f), against 0.060
-and 0.074 without it.
+The windows of every degraded copy are computed by the training front end (``features_fn``).
 
 Only training audio is used (the babble comes from other training speakers), so nothing
 of the validation or test speakers is seen. The evaluation's noise column (gdpnet.experiment)
@@ -44,27 +39,8 @@ class AugmentConfig:
     impulses_per_s: Tuple[float, float] = (2.0, 16.0)
     impulse_amplitude: Tuple[float, float] = (0.3, 1.0)
     kinds: Sequence[str] = KINDS
-    warp: Tuple[float, float] = (1.0, 1.0)  # off: (0.88, 1.12) did not help (docs/evaluation.md)
     seed: int = 0
     copies: int = 1  # degraded renderings per sentence (K); each copy takes the next kind
-
-
-def _mel(f):
-    return 2595.0 * np.log10(1.0 + np.asarray(f, np.float64) / 700.0)
-
-
-def warp_bands(windows: np.ndarray, alpha: float, fmin: float = 80.0, fmax: float = 7600.0) -> np.ndarray:
-    """(F, W, B) log-mel windows with the spectrum warped by ``alpha``: band b takes the
-    value the unwarped features have at frequency f_b / alpha (f_b = the band's centre in
-    gdpnet-logmel40-v1's filterbank), linearly interpolated between bands, edges held."""
-    bands = windows.shape[-1]
-    points = np.linspace(_mel(fmin), _mel(fmax), bands + 2)
-    centre_hz = 700.0 * (10.0 ** (points[1:-1] / 2595.0) - 1.0)
-    src = np.interp(_mel(centre_hz / alpha), points[1:-1], np.arange(bands, dtype=np.float64))
-    lo = np.floor(src).astype(np.int64)
-    hi = np.minimum(lo + 1, bands - 1)
-    t = (src - lo).astype(np.float32)
-    return (windows[..., lo] * (1.0 - t) + windows[..., hi] * t).astype(np.float32)
 
 
 def degrade(samples: np.ndarray, rate: int, kind: str, rng: np.random.Generator,
@@ -126,9 +102,6 @@ def augmented_features(ds, sequences: Sequence[tuple], features_fn: Callable[[np
                 if o[0] == subj and o[1] == sent:
                     other = other[::-1].copy()  # a one-sentence split: its reversal is the babble
             windows = features_fn(degrade(samples, rate, kind, rng, other, config), rate)
-            alpha = float(rng.uniform(*config.warp))
-            if alpha != 1.0:
-                windows = warp_bands(windows, alpha)
             if len(windows) < n:
                 raise ValueError(f"{subj}/{sent}: degraded audio gave {len(windows)} windows, expected {n}")
             if out is None:

@@ -1,4 +1,4 @@
-"""Planning a Blender bake without Blender (SPEC section 6).
+"""Planning a Blender bake without Blender (docs/spec.md §6).
 
 This module holds everything of a bake that does not need ``bpy``: reading and
 validating the inputs, predicting the coefficients, resampling them to the scene's
@@ -32,13 +32,14 @@ from typing import Callable, Optional, Sequence, Union
 
 import numpy as np
 
-from ._native import NATIVE_FEATURE_TYPE, Cancelled, FormatError, Model, audio_features
-from . import deepspeech
+from ._native import Cancelled, FormatError, Model
+from . import deepspeech, frontends
 
 __all__ = [
     "AUDIO_EXTENSIONS", "FEATURE_EXTENSIONS", "MODES", "KEY_PREFIX", "BakeError", "BakePlan",
     "FeatureInput", "load_model", "load_features", "check_template", "resolve_style",
     "scene_frame_count", "resample", "plan_bake", "keyframe_co", "parse_fps", "BLENDER_FRAME_LIMIT",
+    "MEAN_STYLE", "mean_style",
 ]
 
 AUDIO_EXTENSIONS = (".wav", ".flac", ".ogg", ".oga")
@@ -47,7 +48,6 @@ MODES = ("per-frame", "basis")
 KEY_PREFIX = "gdpnet:"
 BLENDER_FRAME_LIMIT = 1048574  # MAXFRAME of Blender 3.x/4.x
 PER_FRAME_LIMIT_BYTES = 2 << 30  # per-frame mode: refuse more shape key data than this
-DEEPSPEECH = "deepspeech"
 
 Progress = Optional[Callable[[int, int], None]]
 Cancel = Optional[Callable[[], bool]]
@@ -86,14 +86,6 @@ def load_model(path) -> Model:
         raise BakeError(f"cannot use the model file {why}") from exc
 
 
-def _family(feature_type: str) -> str:
-    if feature_type.startswith(DEEPSPEECH):
-        return DEEPSPEECH
-    if feature_type == NATIVE_FEATURE_TYPE:
-        return NATIVE_FEATURE_TYPE
-    return feature_type
-
-
 def _describe(feature_type: Optional[str], dim: int) -> str:
     return f"'{feature_type}' ({dim} features)" if feature_type else f"{dim} features of an unknown type"
 
@@ -107,15 +99,13 @@ class FeatureInput:
     audio: Optional[str]          # the audio file (for a sound strip), if the input was audio
 
 
-def _check_feature_type(model: Model, found: Optional[str], dim: int, source: str) -> None:
+def _check_feature_type(model: Model, found: Optional[frontends.FrontEnd], dim: int, source: str) -> None:
+    """Refuses windows of another front end than the model's, or of another width."""
     want, want_dim = model.feature_type, model.config.feature_dim
-    known = (DEEPSPEECH, NATIVE_FEATURE_TYPE)
-    if found is not None and _family(want) in known and _family(found) != _family(want):
-        raise BakeError(f"{_name(source)} holds {_describe(found, dim)} but the model expects "
-                        f"{_describe(want, want_dim)}")
-    if dim != want_dim:
-        raise BakeError(f"{_name(source)} holds {_describe(found, dim)} but the model expects "
-                        f"{_describe(want, want_dim)}")
+    want_fe = frontends.for_model(model)
+    if (found is not None and want_fe is not None and found != want_fe) or dim != want_dim:
+        raise BakeError(f"{_name(source)} holds {_describe(found.name if found else None, dim)} but the "
+                        f"model expects {_describe(want, want_dim)}")
 
 
 def load_features(model: Model, audio=None, features=None, subject: Optional[str] = None,
@@ -128,17 +118,18 @@ def load_features(model: Model, audio=None, features=None, subject: Optional[str
         raise BakeError("give either an audio file or a feature file (exactly one)")
     if audio:
         path = _existing_file(audio, "audio file")
-        if _family(model.feature_type) != NATIVE_FEATURE_TYPE:
+        fe = frontends.for_model(model)
+        if fe is None or not fe.computes_from_audio:
             raise BakeError(f"the model expects {_describe(model.feature_type, model.config.feature_dim)}, "
                             f"which cannot be computed from audio here; give a feature file (.npy, or "
                             f"VOCA's .pkl) instead of {_name(path)}")
         try:
-            windows = audio_features(path, fps=float(model.fps))
+            windows = fe.from_audio(path, fps=float(model.fps))
         except ValueError as exc:
             raise BakeError(str(exc)) from exc
         if windows.shape[0] == 0:
             raise BakeError(f"{_name(path)}: the audio is too short for one frame")
-        return FeatureInput(windows, NATIVE_FEATURE_TYPE, path, path)
+        return FeatureInput(windows, fe.name, path, path)
 
     path = _existing_file(features, "feature file")
     ext = os.path.splitext(path)[1].lower()
@@ -164,8 +155,8 @@ def load_features(model: Model, audio=None, features=None, subject: Optional[str
             raise
         except ValueError as exc:
             raise BakeError(str(exc)) from exc
-        _check_feature_type(model, DEEPSPEECH, arr.shape[2], path)
-        return FeatureInput(arr, DEEPSPEECH, path, None)
+        _check_feature_type(model, frontends.DEEPSPEECH, arr.shape[2], path)
+        return FeatureInput(arr, frontends.DEEPSPEECH.name, path, None)
     if ext != ".npy":
         hint = " (an audio file? give it as audio)" if ext in AUDIO_EXTENSIONS else ""
         raise BakeError(f"{_name(path)}: feature files are .npy or .pkl{hint}")
@@ -174,7 +165,7 @@ def load_features(model: Model, audio=None, features=None, subject: Optional[str
     except Exception as exc:  # numpy raises several types for damaged files
         raise BakeError(f"{_name(path)}: not a readable .npy array ({exc})") from exc
     dim = raw.shape[2] if raw.ndim == 3 else -1
-    found = {deepspeech.NUM_CHARS: DEEPSPEECH, 40: NATIVE_FEATURE_TYPE}.get(dim)
+    found = frontends.for_dim(dim)
     if raw.ndim != 3 or raw.shape[1] != model.config.window:
         raise BakeError(f"{_name(path)}: windows have shape {tuple(raw.shape)}, expected "
                         f"(F, {model.config.window}, {model.config.feature_dim})")
@@ -183,7 +174,7 @@ def load_features(model: Model, audio=None, features=None, subject: Optional[str
         arr = deepspeech.check_windows(raw, _name(path), feature_dim=dim)
     except ValueError as exc:
         raise BakeError(str(exc)) from exc
-    return FeatureInput(arr, found if found else model.feature_type, path, None)
+    return FeatureInput(arr, found.name if found else model.feature_type, path, None)
 
 
 def check_template(model: Model, template) -> np.ndarray:
@@ -205,14 +196,20 @@ Style = Union[None, int, str, dict, Sequence[float], np.ndarray]
 MEAN_STYLE = "mean"
 
 
-def resolve_style(model: Model, style: Style) -> np.ndarray:
-    """Style weights (S,) summing to 1 for: None (the first identity), an index, a name,
-    "mean" (equal weights: the neutral choice for a face none of the identities is; unless
-    an identity has that name), a mix written "name=w, name=w", a dict name -> weight, or
-    S weights."""
+def mean_style(model: Model) -> np.ndarray:
+    """(S,) equal weights over the model's identities."""
     names = list(model.identity_names)
-    if isinstance(style, str) and style.strip() == MEAN_STYLE and MEAN_STYLE not in names:
-        style = np.full(len(names), 1.0 / len(names), np.float32)
+    return np.full(len(names), 1.0 / len(names), np.float32)
+
+
+def resolve_style(model: Model, style: Style) -> np.ndarray:
+    """Style weights (S,) summing to 1 for: None or "mean" (equal weights: the neutral
+    choice for a face none of the identities is; "mean" names an identity instead when one
+    has that name), an index, a name, a mix written "name=w, name=w", a dict name ->
+    weight, or S weights."""
+    names = list(model.identity_names)
+    if style is None or (isinstance(style, str) and style.strip() == MEAN_STYLE and MEAN_STYLE not in names):
+        style = mean_style(model)
     if isinstance(style, str) and "=" in style:
         mix = {}
         for part in style.split(","):
@@ -395,6 +392,7 @@ def plan_bake(model, template, *, audio=None, features=None, subject: Optional[s
 
     model     a Model or the path of a model file
     template  (N, 3) rest shape of the mesh (its vertex order must be the model's)
+    style     as resolve_style takes it; None: the mean style (equal weights)
     progress  progress(done, total) in predicted model frames; cancel() -> True stops with
               gdpnet.Cancelled. Raises BakeError for any input the bake refuses.
     """

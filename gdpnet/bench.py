@@ -6,6 +6,7 @@ Times are medians over --repeats runs after a warm-up.
 """
 from __future__ import annotations
 
+import argparse
 import json
 import os
 import subprocess
@@ -13,6 +14,17 @@ import sys
 import time
 
 import numpy as np
+
+from . import frontends
+
+#: The input of the measured models: the paper's (DeepSpeech windows).
+FRONT_END = frontends.DEEPSPEECH
+
+
+def _features(frames: int, seed: int = 0, rng: np.random.Generator | None = None) -> np.ndarray:
+    """(frames, window, dim) standard normal windows of FRONT_END's shape."""
+    rng = np.random.default_rng(seed) if rng is None else rng
+    return rng.normal(0, 1, (frames, FRONT_END.window, FRONT_END.dim)).astype(np.float32)
 
 
 def _peak_mib() -> float:
@@ -25,14 +37,14 @@ def _peak_mib() -> float:
 
 
 def _synthetic(frames: int, n: int, seed: int = 0):
-    """Random but well-formed data of the paper's sizes (D=29, S=8, latent 64)."""
+    """Random but well-formed data of the paper's sizes (DeepSpeech windows, S=8, latent 64)."""
     rng = np.random.default_rng(seed)
     template = rng.normal(0, 0.1, (1, n, 3)).astype(np.float32)
     vertices = template + rng.normal(0, 1e-3, (frames, n, 3)).astype(np.float32)
     starts = np.zeros(frames, np.uint8)
     starts[::200] = 1
     return {
-        "features": rng.normal(0, 1, (frames, 16, 29)).astype(np.float32),
+        "features": _features(frames, rng=rng),
         "vertices": vertices,
         "templates": template,
         "template_index": np.zeros(frames, np.int32),
@@ -53,30 +65,33 @@ def _trainer(data, n: int, threads: int, epochs: int = 1):
 
 
 def _child_infer(args) -> list[dict]:
+    from .bake import mean_style
+
     n, frames = args.vertices, args.frames
     data = _synthetic(256, n)
     model = _trainer(data, n, args.threads).model()
     del data
-    feats = np.random.default_rng(1).normal(0, 1, (frames, 16, 29)).astype(np.float32)
+    feats = _features(frames, seed=1)
     template = np.zeros((n, 3), np.float32)
-    model.predict(feats, template, threads=args.threads)  # warm-up
+    style = mean_style(model)
+    model.predict(feats, template, style=style, threads=args.threads)  # warm-up
     times = []
     for _ in range(args.repeats):
         t0 = time.perf_counter()
-        model.predict(feats, template, threads=args.threads)
+        model.predict(feats, template, style=style, threads=args.threads)
         times.append(time.perf_counter() - t0)
     med = float(np.median(times))
     coeff_times = []
     for _ in range(args.repeats):
         t0 = time.perf_counter()
-        model.predict_coefficients(feats, threads=args.threads)
+        model.predict_coefficients(feats, style=style, threads=args.threads)
         coeff_times.append(time.perf_counter() - t0)
     peak_600 = _peak_mib()
     # Ten minutes of audio at 60 fps through the coefficients path (what the basis bake
     # uses): no per-frame vertex buffer is formed, so memory stays small.
-    long_feats = np.random.default_rng(3).normal(0, 1, (36000, 16, 29)).astype(np.float32)
+    long_feats = _features(36000, seed=3)
     t0 = time.perf_counter()
-    long_coeffs = model.predict_coefficients(long_feats, threads=args.threads)
+    long_coeffs = model.predict_coefficients(long_feats, style=style, threads=args.threads)
     long_s = time.perf_counter() - t0
     assert long_coeffs.shape == (36000, model.config.num_coeffs)
     return [
@@ -140,7 +155,7 @@ def _child_vocaset_epoch(args) -> list[dict]:
     starts = np.zeros(frames, np.uint8)
     starts[::300] = 1
     data = {
-        "features": rng.normal(0, 1, (frames, 16, 29)).astype(np.float32),
+        "features": _features(frames, rng=rng),
         "vertices": vertices, "templates": template,
         "template_index": np.zeros(frames, np.int32),
         "identity": (np.arange(frames) // 300 % 8).astype(np.int32),
@@ -193,7 +208,38 @@ def _module_row() -> dict:
             "module": _native.__file__}
 
 
-def main(args) -> int:
+def add_arguments(b) -> None:
+    b.add_argument("--json", action="store_true", help="JSON lines instead of a table")
+    b.add_argument("--repeats", type=int, default=30, help="timed repetitions (median reported)")
+    b.add_argument("--frames", type=int, default=600, help="frames per inference call")
+    b.add_argument("--vertices", type=int, default=5023, help="mesh size N")
+    b.add_argument("--threads", type=int, default=0, help="threads (0 = all cores)")
+    b.add_argument("--vocaset-epoch", action="store_true",
+                   help="also time one real epoch on a VOCASET-sized set (needs about 6 GB RAM, ~1 min)")
+    b.add_argument("--portable", metavar="DIR",
+                   help="also time inference with the portable module unpacked in DIR (a folder "
+                        "holding gdpnet/ and gdpnet.libs/; default build/portable/site when it "
+                        "exists), interleaved with this build's runs")
+    b.add_argument("--no-portable", action="store_true", help="skip the portable module's runs")
+    b.add_argument("--rounds", type=int, default=3,
+                   help="interleaved rounds of the inference figures when comparing builds")
+    b.add_argument("--only", choices=["infer", "train", "vocaset"], help=argparse.SUPPRESS)
+
+
+def check_arguments(args) -> None:
+    """Refuses arguments the figures cannot be measured with (ValueError naming them)."""
+    for name in ("repeats", "frames", "vertices", "rounds"):
+        if getattr(args, name) < 1:
+            raise ValueError(f"--{name} must be at least 1, got {getattr(args, name)}")
+    if args.threads < 0:
+        raise ValueError(f"--threads must be 0 (all cores) or more, got {args.threads}")
+    if args.portable and not os.path.isdir(os.path.join(args.portable, "gdpnet")):
+        raise ValueError(f"--portable {args.portable}: no gdpnet/ folder of a portable module there")
+
+
+def run(args) -> int:
+    """Prints the figures; 1 when a measuring child process failed."""
+    check_arguments(args)
     if args.only:
         child = {"infer": _child_infer, "train": _child_train, "vocaset": _child_vocaset_epoch}
         rows = child[args.only](args)
@@ -219,8 +265,8 @@ def main(args) -> int:
         rows += _merge_rounds(infer)
         for part in ("train",) + (("vocaset",) if args.vocaset_epoch else ()):
             rows += _run_child(args, part, pkg_root)
-    except RuntimeError as exc:
-        print(exc, file=sys.stderr)
+    except RuntimeError as exc:  # a child's failure, with its stderr
+        print(f"gdpnet bench: failed: {exc}", file=sys.stderr)
         return 1
     for r in rows:
         if args.json:

@@ -98,12 +98,12 @@ def _smoke(g) -> list[tuple[str, bool, str]]:
             return f"features {tuple(f.shape)} from a 0.5 s WAV"
 
         def predict():
-            from .bench import _synthetic, _trainer
+            from .bake import mean_style
+            from .bench import _features, _synthetic, _trainer
 
             n = 300
             model = _trainer(_synthetic(64, n), n, threads=0).model()
-            feats = np.random.default_rng(0).normal(0, 1, (30, 16, 29)).astype(np.float32)
-            v = model.predict(feats, np.zeros((n, 3), np.float32))
+            v = model.predict(_features(30, seed=0), np.zeros((n, 3), np.float32), style=mean_style(model))
             if not np.all(np.isfinite(v)):
                 raise RuntimeError("the prediction is not finite")
             return f"vertices {tuple(v.shape)}, {g.max_threads()} threads"
@@ -123,11 +123,19 @@ def _smoke(g) -> list[tuple[str, bool, str]]:
     return results
 
 
-def main(argv=None) -> int:
-    p = argparse.ArgumentParser(prog="gdpnet check", description=__doc__.split("\n\n")[0])
+def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--json", action="store_true", help="one JSON object instead of lines")
-    args = p.parse_args(argv)
 
+
+def main(argv=None) -> int:
+    """The check with its own argument parser (for Blender: ``main([])``)."""
+    p = argparse.ArgumentParser(prog="gdpnet check", description=__doc__.split("\n\n")[0])
+    add_arguments(p)
+    return run(p.parse_args(argv))
+
+
+def run(args) -> int:
+    """Prints the report; 0 when every check passed, 1 otherwise."""
     from . import _native as nat
     from ._cpu import cpu_flags, required_flags
 

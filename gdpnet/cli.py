@@ -1,19 +1,62 @@
-"""The ``python3 -m gdpnet`` command line."""
+"""The ``python3 -m gdpnet`` command line: the table of its subcommands and their exit codes.
+
+Every subcommand is one row of COMMANDS: its name, its help, the function that adds its
+arguments to its parser and the function that runs it (``run(args) -> int``). The small
+commands (features, synth, predict, speak, info) are written here; bench, check, train,
+eval and ablation live beside the code they drive (gdpnet.bench, gdpnet.check,
+gdpnet.experiment, gdpnet.ablation).
+
+Exit status, the same for every command:
+
+    0    done
+    1    failed: an unexpected error. One line "gdpnet CMD: failed: <error>" on stderr; with
+         the environment variable GDPNET_DEBUG set (to anything but 0) the traceback too.
+         ``check`` also exits 1 when one of its checks fails.
+    2    refused input. One line "gdpnet CMD: error: <problem>" on stderr: a bad argument,
+         a missing, unreadable or damaged file, an input a format reader or the bake refuses
+         (ValueError: FormatError, BakeError, ...), a build without a speech synthesiser
+         asked to speak.
+    130  cancelled (Ctrl+C, or gdpnet.Cancelled).
+"""
 from __future__ import annotations
 
 import argparse
 import json
-import sys
+import os
+import time
+import traceback
+from dataclasses import dataclass
+from typing import Callable, Optional
+
+from . import ablation, bake, bench, check, console, experiment, frontends, synth
+from ._native import Cancelled, demo_head, find_mouth_loop, read_mesh
+
+#: Exit statuses (see the module docstring).
+EXIT_DONE, EXIT_FAILED, EXIT_REFUSED, EXIT_CANCELLED = 0, 1, 2, 130
+
+#: Errors that mean the input was refused rather than that the command failed.
+REFUSED = (ValueError, FileNotFoundError, FileExistsError, IsADirectoryError, NotADirectoryError,
+           PermissionError, synth.SpeechUnavailable)
+
+EPILOG = ("exit status: 0 done, 1 failed (an unexpected error; set GDPNET_DEBUG=1 for its traceback), "
+          "2 refused input (bad arguments or files; one line 'gdpnet CMD: error: ...'), 130 cancelled")
 
 
-def _cmd_info(args) -> int:
-    from ._native import Model
+# --- the small commands -----------------------------------------------------------------
 
-    model = Model.load(args.model)
+def _info_arguments(p) -> None:
+    p.add_argument("model", help="model file (.safetensors)")
+    p.add_argument("--json", action="store_true", help="one-line JSON")
+
+
+def _run_info(args) -> int:
+    model = bake.load_model(args.model)
     c = model.config
+    fe = frontends.for_model(model)
     info = {
         "path": args.model,
         "num_vertices": c.num_vertices, "feature_type": c.feature_type, "feature_dim": c.feature_dim,
+        "front_end": fe.alias if fe else None,
         "fps": c.fps, "identities": list(model.identity_names), "dense": c.dense,
         "attention": c.attention, "latent": c.latent, "num_coeffs": c.num_coeffs,
         "metadata": dict(model.metadata),
@@ -22,146 +65,26 @@ def _cmd_info(args) -> int:
     return 0
 
 
-def _cmd_check(args) -> int:
-    from . import check
+def _features_arguments(p) -> None:
+    p.add_argument("audio", help="audio file (WAV, FLAC, OGG)")
+    p.add_argument("--out", required=True, help="output .npy path")
+    p.add_argument("--fps", type=float, default=60.0, help="output frame rate (default 60)")
 
-    return check.main(["--json"] if args.json else [])
 
-
-def _cmd_features(args) -> int:
+def _run_features(args) -> int:
     import numpy as np
 
-    from ._native import NATIVE_FEATURE_TYPE, audio_features
-
-    feats = audio_features(args.audio, fps=args.fps)
+    if not args.fps > 0:
+        raise ValueError(f"--fps must be positive, got {args.fps:g}")
+    fe = frontends.NATIVE
+    feats = fe.from_audio(args.audio, fps=args.fps)
     np.save(args.out, feats)
-    print(f"{args.out}: {feats.shape[0]} windows of 16 x {feats.shape[2]} "
-          f"({NATIVE_FEATURE_TYPE}, {args.fps:g} fps)")
+    print(f"{args.out}: {feats.shape[0]} windows of {feats.shape[1]} x {feats.shape[2]} "
+          f"({fe.name}, {args.fps:g} fps)")
     return 0
 
 
-def _cmd_synth(args) -> int:
-    import time
-
-    from . import synth
-    from ._native import demo_head, find_mouth_loop, read_mesh
-
-    if args.demo_head:
-        head = demo_head()
-        template, loop, faces = head["vertices"], head["mouth_loop"], head["faces"]
-    else:
-        template, faces = read_mesh(args.template)
-        if args.mouth_loop:
-            with open(args.mouth_loop) as f:
-                loop = json.load(f)
-        else:
-            loop = find_mouth_loop(template, faces)
-            print(f"synth: mouth loop found on {args.template}: {len(loop)} vertices", file=sys.stderr)
-    t0 = time.perf_counter()
-
-    def progress(done, total):
-        print(f"\rsynth: {done}/{total}", end="", file=sys.stderr, flush=True)
-
-    info = synth.generate(template, loop, args.out, subjects=args.subjects, sentences=args.sentences,
-                          seed=args.seed, language=args.language, fps=args.fps,
-                          cross_language=not args.no_cross_language, faces=faces, progress=progress)
-    print(file=sys.stderr)
-    print(f"{args.out}: {len(info['speakers'])} speakers, {info['frames']} frames "
-          f"in {time.perf_counter() - t0:.1f} s")
-    return 0
-
-
-def _cmd_predict(args) -> int:
-    """Vertices (F, N, 3) of a clip at --fps (default: the model's rate), as in a bake."""
-    import numpy as np
-
-    from . import bake
-    from ._native import Cancelled, read_mesh
-
-    try:
-        model = bake.load_model(args.model)
-        try:
-            template, _ = read_mesh(args.template)
-        except ValueError as exc:
-            raise bake.BakeError(str(exc)) from exc
-        fps = float(model.fps) if args.fps is None else args.fps
-        if not fps > 0:
-            raise bake.BakeError(f"--fps must be positive, got {args.fps}")
-
-        def progress(done, total):
-            print(f"\rpredict: {done}/{total} frames", end="", file=sys.stderr, flush=True)
-
-        plan = bake.plan_bake(model, template, audio=args.audio, features=args.features,
-                              subject=args.subject, sentence=args.sentence, style=args.style,
-                              scene_fps=fps, mode="per-frame", progress=progress)
-        print(file=sys.stderr)
-        verts = plan.frame_vertices()
-        np.save(args.out, verts)
-    except (ValueError, OSError) as exc:  # BakeError and FormatError are ValueErrors
-        print(f"gdpnet predict: error: {exc}", file=sys.stderr)
-        return 2
-    except (Cancelled, KeyboardInterrupt):
-        print("gdpnet predict: cancelled", file=sys.stderr)
-        return 130
-    print(f"{args.out}: {verts.shape[0]} frames of {verts.shape[1]} vertices at {fps:g} fps")
-    return 0
-
-
-def _cmd_speak(args) -> int:
-    from . import synth
-
-    info = synth.speak(args.text, args.out, language=args.language, variant=args.voice,
-                       rate_wpm=args.rate, pitch=args.pitch)
-    print(f"{args.out}: {info['seconds']:.2f} s at {info['sample_rate']} Hz, {info['phonemes']} phonemes")
-    return 0
-
-
-def _cmd_bench(args) -> int:
-    from . import bench
-
-    return bench.main(args)
-
-
-def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
-        prog="python3 -m gdpnet",
-        description="GDPnet: speech-driven 3D facial animation (C++ core). "
-                    "Subcommands print their own --help.")
-    from . import __version__
-    p.add_argument("--version", action="version", version=f"gdpnet {__version__}")
-    sub = p.add_subparsers(dest="command", metavar="COMMAND")
-
-    b = sub.add_parser("bench", help="measure inference and training speed and peak memory",
-                       description="Prints one line per figure; with --json each line is "
-                                   '{"name": ..., "value": ..., "unit": ...}.')
-    b.add_argument("--json", action="store_true", help="JSON lines instead of a table")
-    b.add_argument("--repeats", type=int, default=30, help="timed repetitions (median reported)")
-    b.add_argument("--frames", type=int, default=600, help="frames per inference call")
-    b.add_argument("--vertices", type=int, default=5023, help="mesh size N")
-    b.add_argument("--threads", type=int, default=0, help="threads (0 = all cores)")
-    b.add_argument("--vocaset-epoch", action="store_true",
-                   help="also time one real epoch on a VOCASET-sized set (needs about 6 GB RAM, ~1 min)")
-    b.add_argument("--portable", metavar="DIR",
-                   help="also time inference with the portable module unpacked in DIR (a folder "
-                        "holding gdpnet/ and gdpnet.libs/; default build/portable/site when it "
-                        "exists), interleaved with this build's runs")
-    b.add_argument("--no-portable", action="store_true", help="skip the portable module's runs")
-    b.add_argument("--rounds", type=int, default=3,
-                   help="interleaved rounds of the inference figures when comparing builds")
-    b.add_argument("--only", choices=["infer", "train", "vocaset"], help=argparse.SUPPRESS)
-    b.set_defaults(func=_cmd_bench)
-
-    f = sub.add_parser("features", help="native speech features of an audio file as (F, 16, D) .npy",
-                       description="Decodes WAV/FLAC/OGG, resamples to 16 kHz and writes the "
-                                   "native log-mel windows, one per output frame.")
-    f.add_argument("audio", help="audio file (WAV, FLAC, OGG)")
-    f.add_argument("--out", required=True, help="output .npy path")
-    f.add_argument("--fps", type=float, default=60.0, help="output frame rate (default 60)")
-    f.set_defaults(func=_cmd_features)
-
-    y = sub.add_parser("synth", help="generate a synthetic talking-head corpus in VOCASET's format",
-                       description="Speech by espeak-ng, mouth motion by a procedural rig driven by "
-                                   "the phoneme timing; see gdpnet/synth.py.")
+def _synth_arguments(y) -> None:
     src = y.add_mutually_exclusive_group(required=True)
     src.add_argument("--template", help="template mesh (PLY/OBJ) with an open mouth")
     src.add_argument("--demo-head", action="store_true", help="use the built-in demo head")
@@ -175,13 +98,35 @@ def build_parser() -> argparse.ArgumentParser:
     y.add_argument("--fps", type=float, default=60.0)
     y.add_argument("--no-cross-language", action="store_true",
                    help="skip OUT/cross_language (the test speakers reading German, French and Spanish)")
-    y.set_defaults(func=_cmd_synth)
 
-    pr = sub.add_parser("predict", help="predicted vertices of a clip as an (F, N, 3) .npy",
-                        description="Predicts the animation of a template mesh for an audio file "
-                                    "(native features) or a feature file (.npy windows, VOCA .pkl), "
-                                    "resampled to --fps like a Blender bake (gdpnet/bake.py). "
-                                    "Errors exit with status 2.")
+
+def _run_synth(args) -> int:
+    if args.demo_head:
+        head = demo_head()
+        template, loop, faces = head["vertices"], head["mouth_loop"], head["faces"]
+    else:
+        template, faces = read_mesh(args.template)
+        if args.mouth_loop:
+            with open(args.mouth_loop) as f:
+                loop = json.load(f)
+        else:
+            loop = find_mouth_loop(template, faces)
+            console.say(f"synth: mouth loop found on {args.template}: {len(loop)} vertices")
+    t0 = time.perf_counter()
+
+    def progress(done, total):
+        console.progress(f"synth: {done}/{total}")
+
+    info = synth.generate(template, loop, args.out, subjects=args.subjects, sentences=args.sentences,
+                          seed=args.seed, language=args.language, fps=args.fps,
+                          cross_language=not args.no_cross_language, faces=faces, progress=progress)
+    console.end_line()
+    print(f"{args.out}: {len(info['speakers'])} speakers, {info['frames']} frames "
+          f"in {time.perf_counter() - t0:.1f} s")
+    return 0
+
+
+def _predict_arguments(pr) -> None:
     pr.add_argument("--model", required=True, help="model file (.safetensors)")
     src = pr.add_mutually_exclusive_group(required=True)
     src.add_argument("--audio", help="audio file (WAV, FLAC, OGG)")
@@ -190,53 +135,164 @@ def build_parser() -> argparse.ArgumentParser:
     pr.add_argument("--sentence", help="sentence in a .pkl feature file")
     pr.add_argument("--template", required=True, help="template mesh (PLY/OBJ) in the model's topology")
     pr.add_argument("--out", required=True, help="output .npy path")
-    pr.add_argument("--style", help="identity name or index, 'mean' (equal weights), or a mix 'name=w,name=w' (default: first)")
+    pr.add_argument("--style", default=bake.MEAN_STYLE,
+                    help="identity name or index, 'mean' (equal weights), or a mix 'name=w,name=w' "
+                         "(default: mean)")
     pr.add_argument("--fps", type=float, help="output frame rate (default: the model's)")
-    pr.set_defaults(func=_cmd_predict)
 
-    from . import experiment
 
-    experiment.add_parsers(sub)
+def _run_predict(args) -> int:
+    """Vertices (F, N, 3) of a clip at --fps (default: the model's rate), as in a bake."""
+    import numpy as np
 
-    sp = sub.add_parser("speak", help="synthesise a sentence with espeak-ng into a WAV file")
+    model = bake.load_model(args.model)
+    try:
+        template, _ = read_mesh(args.template)
+    except ValueError as exc:
+        raise bake.BakeError(str(exc)) from exc
+    fps = float(model.fps) if args.fps is None else args.fps
+    if not fps > 0:
+        raise bake.BakeError(f"--fps must be positive, got {args.fps}")
+
+    def progress(done, total):
+        console.progress(f"predict: {done}/{total} frames")
+
+    plan = bake.plan_bake(model, template, audio=args.audio, features=args.features,
+                          subject=args.subject, sentence=args.sentence, style=args.style,
+                          scene_fps=fps, mode="per-frame", progress=progress)
+    console.end_line()
+    verts = plan.frame_vertices()
+    np.save(args.out, verts)
+    print(f"{args.out}: {verts.shape[0]} frames of {verts.shape[1]} vertices at {fps:g} fps")
+    return 0
+
+
+def _speak_arguments(sp) -> None:
     sp.add_argument("text")
     sp.add_argument("--out", required=True, help="output .wav (16-bit mono)")
     sp.add_argument("--language", default="en")
     sp.add_argument("--voice", default="m1", help="espeak-ng variant (m1-m7, f1-f5, ...)")
     sp.add_argument("--rate", type=int, default=160, help="words per minute")
     sp.add_argument("--pitch", type=int, default=50, help="0-99")
-    sp.set_defaults(func=_cmd_speak)
 
-    ck = sub.add_parser("check", help="check that this machine runs GDPnet (CPU, glibc, the native "
-                        "module, a small prediction, audio and mesh I/O)")
-    ck.add_argument("--json", action="store_true", help="one JSON object instead of lines")
-    ck.set_defaults(func=_cmd_check)
 
-    i = sub.add_parser("info", help="print a model file's configuration and metadata")
-    i.add_argument("model", help="model file (.safetensors)")
-    i.add_argument("--json", action="store_true", help="one-line JSON")
-    i.set_defaults(func=_cmd_info)
+def _run_speak(args) -> int:
+    info = synth.speak(args.text, args.out, language=args.language, variant=args.voice,
+                       rate_wpm=args.rate, pitch=args.pitch)
+    print(f"{args.out}: {info['seconds']:.2f} s at {info['sample_rate']} Hz, {info['phonemes']} phonemes")
+    return 0
+
+
+# --- the table --------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class Command:
+    """One subcommand: ``add_arguments(parser)`` fills its parser, ``run(args)`` returns
+    its exit status (or raises: see main)."""
+    name: str
+    help: str
+    add_arguments: Callable[[argparse.ArgumentParser], None]
+    run: Callable[[argparse.Namespace], int]
+    description: Optional[str] = None
+
+
+COMMANDS = (
+    Command("bench", "measure inference and training speed and peak memory", bench.add_arguments, bench.run,
+            'Prints one line per figure; with --json each line is {"name": ..., "value": ..., "unit": ...}.'),
+    Command("features", "native speech features of an audio file as (F, 16, D) .npy", _features_arguments,
+            _run_features, "Decodes WAV/FLAC/OGG, resamples to 16 kHz and writes the native log-mel windows, "
+                           "one per output frame."),
+    Command("synth", "generate a synthetic talking-head corpus in VOCASET's format", _synth_arguments, _run_synth,
+            "Speech by espeak-ng, mouth motion by a procedural rig driven by the phoneme timing; see "
+            "gdpnet/synth.py."),
+    Command("predict", "predicted vertices of a clip as an (F, N, 3) .npy", _predict_arguments, _run_predict,
+            "Predicts the animation of a template mesh for an audio file (the model's front end computes "
+            "its features) or a feature file (.npy windows, VOCA .pkl), resampled to --fps like a Blender "
+            "bake (gdpnet/bake.py)."),
+    Command("train", "train a model on a VOCASET-format folder", experiment.add_train_arguments,
+            experiment.run_train, "Trains one of the paper's variants (a-f) on the folder's training split, "
+                                  "validating on its validation split each epoch."),
+    Command("eval", "mean vertex error and LVE of a model on a split", experiment.add_eval_arguments,
+            experiment.run_eval),
+    Command("ablation", "train variants a-f and write the paper's Tables 1 and 2", ablation.add_arguments,
+            ablation.run),
+    Command("speak", "synthesise a sentence with espeak-ng into a WAV file", _speak_arguments, _run_speak),
+    Command("check", "check that this machine runs GDPnet (CPU, glibc, the native module, a small "
+                     "prediction, audio and mesh I/O)", check.add_arguments, check.run),
+    Command("info", "print a model file's configuration and metadata", _info_arguments, _run_info),
+)
+
+
+class _Parser(argparse.ArgumentParser):
+    """An ArgumentParser whose usage errors are one line "gdpnet CMD: error: ...", exit 2."""
+    label = "gdpnet"
+
+    def error(self, message):
+        self.exit(EXIT_REFUSED, f"{self.label}: error: {message} (see {self.prog} --help)\n")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from . import __version__
+
+    p = _Parser(prog="python3 -m gdpnet", epilog=EPILOG,
+                description="GDPnet: speech-driven 3D facial animation (C++ core). "
+                            "Subcommands print their own --help.")
+    p.add_argument("--version", action="version", version=f"gdpnet {__version__}")
+    sub = p.add_subparsers(dest="command", metavar="COMMAND")
+    p.command_parsers = {}
+    for cmd in COMMANDS:
+        c = sub.add_parser(cmd.name, help=cmd.help, description=cmd.description or cmd.help.capitalize() + ".",
+                           epilog=EPILOG)
+        c.label = f"gdpnet {cmd.name}"
+        cmd.add_arguments(c)
+        c.set_defaults(command_run=cmd.run)
+        p.command_parsers[cmd.name] = c
     return p
 
 
-def main(argv=None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    if not getattr(args, "func", None):
-        parser.print_help()
-        return 2
-    from ._native import Cancelled, FormatError
+def parse(parser: argparse.ArgumentParser, argv=None) -> argparse.Namespace:
+    """parse_args, with unknown arguments reported by the command that got them."""
+    args, extra = parser.parse_known_args(argv)
+    if extra:
+        where = parser.command_parsers.get(getattr(args, "command", None) or "", parser)
+        where.error(f"unrecognized arguments: {' '.join(extra)}")
+    return args
 
+
+def _debug() -> bool:
+    return os.environ.get("GDPNET_DEBUG", "") not in ("", "0")
+
+
+def _one_line(exc: BaseException) -> str:
+    text = " ".join(str(exc).split())
+    return text or type(exc).__name__
+
+
+def main(argv=None) -> int:
+    """Runs one command line; returns its exit status (see the module docstring)."""
+    parser = build_parser()
     try:
-        return args.func(args)
-    except (FormatError, ValueError, FileNotFoundError) as exc:
-        print(f"gdpnet {args.command}: error: {exc}", file=sys.stderr)
-        return 1
+        args = parse(parser, argv)
+    except SystemExit as exc:  # --help, --version (0) and usage errors (2)
+        return exc.code if isinstance(exc.code, int) else EXIT_DONE
+    if not getattr(args, "command_run", None):
+        parser.print_help()
+        return EXIT_REFUSED
+    label = f"gdpnet {args.command}"
+    try:
+        return args.command_run(args)
     except (Cancelled, KeyboardInterrupt):
-        print(f"gdpnet {args.command}: cancelled", file=sys.stderr)
-        return 130
-    except RuntimeError as exc:
-        if "no speech synthesiser" not in str(exc):  # a build without espeak-ng (portable)
-            raise
-        print(f"gdpnet {args.command}: error: {exc}", file=sys.stderr)
-        return 1
+        console.say(f"{label}: cancelled")
+        return EXIT_CANCELLED
+    except REFUSED as exc:
+        console.say(f"{label}: error: {_one_line(exc)}")
+        if _debug():
+            traceback.print_exc()
+        return EXIT_REFUSED
+    except Exception as exc:  # noqa: BLE001 - every other error is a failure of the command
+        console.end_line()
+        if _debug():
+            traceback.print_exc()
+        console.say(f"{label}: failed: {type(exc).__name__}: {_one_line(exc)}"
+                    + ("" if _debug() else " (set GDPNET_DEBUG=1 for the traceback)"))
+        return EXIT_FAILED

@@ -1,4 +1,4 @@
-"""DeepSpeech feature input (VOCA-compatible windows), SPEC section 5.
+"""DeepSpeech feature input (VOCA-compatible windows), docs/spec.md §5.
 
 DeepSpeech itself cannot run here; these helpers read windows that were computed
 elsewhere, and turn raw DeepSpeech logits into the model's windows:
@@ -6,7 +6,7 @@ elsewhere, and turn raw DeepSpeech logits into the model's windows:
 * :func:`load_windows_npy` reads an (F, 16, 29) ``.npy`` file;
 * :func:`load_windows_pkl` reads VOCA's ``processed_audio_deepspeech.pkl``
   (subject -> sentence -> {'audio': (F,16,29), 'sample_rate'}) through the
-  restricted unpickler of :mod:`gdpnet.vocaset`;
+  restricted unpickler of :mod:`gdpnet.pickles`;
 * :func:`logits_to_windows` converts (T, 29) logits at 50 fps into (F, 16, 29)
   windows at 60 fps with ``F = round(T * 60 / 50)`` (halves round up).
 
@@ -19,6 +19,8 @@ import os
 from typing import Optional
 
 import numpy as np
+
+from .pickles import safe_load_pickle
 
 NUM_CHARS = 29      # DeepSpeech v0.1.0 alphabet size (logits per step)
 WINDOW = 16         # rows per window
@@ -74,25 +76,24 @@ def load_windows_npy(path: str) -> np.ndarray:
     return check_windows(arr, os.path.basename(path))
 
 
-def _sentence_entry(entry, where: str) -> np.ndarray:
+def _sentence_entry(entry, where: str, feature_dim: Optional[int] = NUM_CHARS) -> np.ndarray:
     if isinstance(entry, dict):
         if "audio" not in entry:
             raise ValueError(f"{where}: entry has no 'audio' key (keys: {sorted(map(str, entry))})")
         entry = entry["audio"]
-    return check_windows(entry, where)
+    return check_windows(entry, where, feature_dim)
 
 
 def load_windows_pkl(path: str, subject: Optional[str] = None, sentence: Optional[str] = None,
-                     data: Optional[dict] = None):
+                     data: Optional[dict] = None, feature_dim: Optional[int] = NUM_CHARS):
     """Reads VOCA's ``processed_audio_deepspeech.pkl`` with the restricted unpickler.
 
     With ``subject`` and ``sentence``: returns that sentence's (F, 16, 29) float32 windows.
     With only ``subject``: returns {sentence: windows} for that subject.
     With neither: returns {subject: {sentence: windows}} for the whole file.
-    ``data`` may pass an already unpickled file (so a large pickle is read once).
+    ``data`` may pass an already unpickled file (so a large pickle is read once);
+    ``feature_dim`` is the width the windows must have (None: any).
     """
-    from .vocaset import safe_load_pickle  # local import: the two modules reference each other
-
     name = os.path.basename(os.fspath(path)) if path is not None else "processed_audio_deepspeech.pkl"
     if data is None:
         data = safe_load_pickle(path)
@@ -115,9 +116,9 @@ def load_windows_pkl(path: str, subject: Optional[str] = None, sentence: Optiona
         if sentence is not None:
             if sentence not in sd:
                 raise ValueError(f"{name}: subject '{subject}' has no sentence '{sentence}'")
-            return _sentence_entry(sd[sentence], f"{name}: {subject}/{sentence}")
-        return {s: _sentence_entry(e, f"{name}: {subject}/{s}") for s, e in sd.items()}
-    return {subj: {s: _sentence_entry(e, f"{name}: {subj}/{s}") for s, e in subject_dict(subj).items()}
+            return _sentence_entry(sd[sentence], f"{name}: {subject}/{sentence}", feature_dim)
+        return {s: _sentence_entry(e, f"{name}: {subject}/{s}", feature_dim) for s, e in sd.items()}
+    return {subj: {s: _sentence_entry(e, f"{name}: {subj}/{s}", feature_dim) for s, e in subject_dict(subj).items()}
             for subj in data}
 
 

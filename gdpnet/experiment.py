@@ -3,11 +3,12 @@
     python3 -m gdpnet train --data DIR --out MODEL.safetensors --variant a..f [--epochs 50]
     python3 -m gdpnet eval --model MODEL --data DIR --split val|test [--json] [--noise]
 
-Features: the native log-mel windows computed from ``raw_audio_fixed.pkl`` at the corpus's
-frame rate (``--features native``, the default), or DeepSpeech windows from
-``processed_audio_deepspeech.pkl`` (``--features deepspeech``, VOCASET's own).
+Features: a front end of gdpnet.frontends. The native log-mel windows are computed from
+``raw_audio_fixed.pkl`` at the corpus's frame rate (``--features native``, the default);
+VOCASET's own DeepSpeech windows are read from ``processed_audio_deepspeech.pkl``
+(``--features deepspeech``).
 
-Metrics (SPEC section 7): mean vertex error = mean over frames and vertices of the
+Metrics (docs/spec.md §7): mean vertex error = mean over frames and vertices of the
 Euclidean distance, in mm; LVE = per frame the maximum over lip vertices of the squared
 distance, averaged over frames (mm^2, and its square root in mm). Lip vertices: FLAME's
 ``lips`` mask when ``--lips`` names FLAME_masks.json, else the corpus's rig lip region.
@@ -16,41 +17,74 @@ Noise column (``--noise``): the error with features computed from degraded audio
 over three degradations of every sentence: Gaussian white noise at 10 dB SNR, natural noise
 (another speaker's sentence of the same split, looped, at 10 dB SNR) and impulse outliers
 (8 per second at 0.8 of full scale). Seeds are fixed, so evaluations repeat exactly.
+
+Reference ("template + mean displacement"): every frame predicted as its speaker's
+template plus the training frames' mean displacement (``eval --baseline``, the ablation).
 """
 from __future__ import annotations
 
 import json
-import os
-import sys
 import time
 from typing import Callable, Dict, Optional, Sequence
 
 import numpy as np
 
 from . import _native as nat
-from . import vocaset
+from . import augment, bake, console, frontends, geometry, training, vocaset
 from .bake import MEAN_STYLE, resolve_style
 
 #: Degradations of the noise column, in order.
 NOISES = ("gaussian", "natural", "outliers")
-# Degraded renderings per training sentence for noise augmentation (gdpnet.augment).
+#: Degraded renderings per training sentence for noise augmentation (gdpnet.augment).
 AUGMENT_COPIES = 1
 
 
 def corpus_fps(ds: vocaset.VocaSet) -> float:
+    """The corpus's frame rate (corpus.json's; VOCASET's 60 fps otherwise)."""
     return float(ds.corpus.get("fps", 60.0)) if ds.corpus else 60.0
 
 
 def native_features(fps: float) -> Callable[[np.ndarray, int], np.ndarray]:
-    return lambda samples, rate: nat.samples_features(np.asarray(samples, np.float32), int(rate), fps=fps)
+    """``(samples, rate) -> native windows at fps``."""
+    return frontends.NATIVE.features_fn(fps)
 
 
-def load_split(ds: vocaset.VocaSet, split: str, features: str = "native", cache_dir: Optional[str] = None):
-    """(data dict, info) of one split with the chosen features."""
-    if features not in ("native", "deepspeech"):
-        raise ValueError(f"unknown features '{features}' (expected native or deepspeech)")
-    fn = native_features(corpus_fps(ds)) if features == "native" else None
-    return ds.build_split(split, fn, cache_dir=cache_dir, return_info=True)
+def model_front_end(model) -> frontends.FrontEnd:
+    """The front end of a model; ValueError for a feature type no front end has."""
+    fe = frontends.for_model(model)
+    if fe is None:
+        raise ValueError(f"the model's feature type '{model.feature_type}' is not a known front end "
+                         f"(known: {', '.join(frontends.FRONT_ENDS)})")
+    return fe
+
+
+def feature_source(ds: vocaset.VocaSet, front_end) -> dict:
+    """How ``ds`` gives ``front_end``'s windows, as keyword arguments of
+    VocaSet.sentence_features / build_split: computed from the raw audio at the corpus's
+    frame rate, or read from the front end's file of precomputed windows."""
+    fe = frontends.get(front_end)
+    fps = corpus_fps(ds)
+    fn = fe.features_fn(fps)
+    if fn is not None:
+        return {"features_fn": fn}
+    if fe.corpus_file is None:
+        raise ValueError(f"the '{fe.name}' front end neither computes features from audio nor reads "
+                         "them from a corpus file")
+    if fe.fps is not None and fe.fps != fps:
+        raise ValueError(f"{ds.root}: the corpus is at {fps:g} fps but {fe.corpus_file} holds "
+                         f"'{fe.name}' windows at {fe.fps:g} fps")
+    return {"features_fn": None, "windows_file": fe.corpus_file}
+
+
+def load_split(ds: vocaset.VocaSet, split: str, features=None, cache_dir: Optional[str] = None):
+    """(data dict, info) of one split with a front end's features (name, alias or
+    FrontEnd; default: gdpnet.frontends.DEFAULT)."""
+    fe = frontends.get(frontends.DEFAULT if features is None else features)
+    data, info = ds.build_split(split, **feature_source(ds, fe), cache_dir=cache_dir, return_info=True)
+    if data["features"].shape[2] != fe.dim:
+        raise ValueError(f"{ds.root}: the {split} split's windows have {data['features'].shape[2]} features "
+                         f"per row, the '{fe.name}' front end {fe.dim}")
+    return data, info
 
 
 def lip_vertices(ds: vocaset.VocaSet, lips_path: Optional[str] = None) -> np.ndarray:
@@ -73,105 +107,26 @@ def lip_vertices(ds: vocaset.VocaSet, lips_path: Optional[str] = None) -> np.nda
     return lips
 
 
-def add_augmentation(ds: vocaset.VocaSet, train: dict, info: dict, features: str, probability: float,
-                     seed: int = 0, copies: int = 1) -> float:
+def augmentation_progress(done: int, total: int) -> None:
+    """The commands' progress line of the noise augmentation."""
+    console.progress(f"train: noise augmentation {done}/{total} renderings", end=done == total)
+
+
+def add_augmentation(ds: vocaset.VocaSet, train: dict, info: dict, features, probability: float,
+                     seed: int = 0, copies: int = 1,
+                     progress: Optional[Callable[[int, int], None]] = None) -> float:
     """Adds ``features_augmented`` (gdpnet.augment; ``copies`` degraded renderings per
     sentence) to ``train``; returns the seconds spent.
-    Off when ``probability`` is 0 or the features are DeepSpeech windows (they cannot be
-    recomputed from degraded audio here). The caller sets the trainer's probability."""
-    if probability <= 0:
+    Nothing is added when ``probability`` is 0 or the front end ``features`` cannot
+    compute windows from the degraded audio. The caller sets the trainer's probability."""
+    fe = frontends.get(features)
+    if probability <= 0 or not fe.noise_augmentation:
         return 0.0
-    if features != "native":
-        print("train: noise augmentation needs features computed from audio; off for DeepSpeech windows",
-              file=sys.stderr)
-        return 0.0
-    from . import augment
-
     t0 = time.perf_counter()
-
-    def progress(done, total):
-        print(f"\rtrain: noise augmentation {done}/{total} renderings", end="\n" if done == total else "",
-              file=sys.stderr, flush=True)
-
     train["features_augmented"] = augment.augmented_features(
-        ds, info["sequences"], native_features(corpus_fps(ds)), augment.AugmentConfig(seed=seed, copies=copies),
+        ds, info["sequences"], fe.features_fn(corpus_fps(ds)), augment.AugmentConfig(seed=seed, copies=copies),
         progress)
     return time.perf_counter() - t0
-
-
-def train_command(args) -> int:
-    ds = vocaset.VocaSet(args.data)
-    t0 = time.perf_counter()
-    train, tinfo = load_split(ds, "train", args.features, args.cache)
-    val = None
-    if not args.no_validation and ds.split_sentences("val"):
-        val, _ = load_split(ds, "val", args.features, args.cache)
-    load_s = time.perf_counter() - t0
-    feature_type = nat.NATIVE_FEATURE_TYPE if args.features == "native" else "deepspeech"
-    options = dict(epochs=args.epochs, seed=args.seed, threads=args.threads)
-    if args.learning_rate:
-        options["learning_rate"] = args.learning_rate
-    if args.lambda1 is not None:
-        options["lambda1"] = args.lambda1
-    from .training import make_configs
-
-    mc, tc = make_configs(args.variant, num_vertices=ds.num_vertices, feature_dim=train["features"].shape[2],
-                          num_identities=len(ds.train_subjects), feature_type=feature_type,
-                          fps=corpus_fps(ds), **options)
-    if args.constraint:
-        tc.constraint = nat.parse_constraint(args.constraint)
-    if args.resume:
-        trainer = nat.Trainer.resume(args.resume, args.epochs)
-        tc = trainer.train_config
-        aug_s = add_augmentation(ds, train, tinfo, args.features, tc.augment_probability, seed=tc.seed,
-                                 copies=tc.augment_copies)
-    else:
-        if args.checkpoint:
-            tc.checkpoint_path = args.checkpoint
-        aug_s = add_augmentation(ds, train, tinfo, args.features, args.augment, seed=tc.seed,
-                                 copies=args.augment_copies)
-        tc.augment_probability = float(args.augment) if "features_augmented" in train else 0.0
-        tc.augment_copies = int(args.augment_copies) if "features_augmented" in train else 1
-        tc.adam_eps_relative = not args.absolute_eps
-        trainer = nat.Trainer(mc, tc, ds.train_subjects)
-    geo = {}
-    if tc.constraint != nat.Constraint.NONE:
-        from . import geometry
-
-        t_geo = time.perf_counter()
-        train["rhat"], geo = geometry.latents_for(ds, train, args.mgcn, seed=tc.seed, mesh=args.mesh,
-                                                  threads=args.threads, epochs=args.mgcn_epochs)
-        geo["seconds"] = time.perf_counter() - t_geo
-    if not args.resume:
-        trainer.initialize(train)
-    width = len(str(args.epochs))
-
-    def progress(p):
-        line = (f"\rtrain: epoch {p['epoch'] + 1:>{width}}/{p['epochs']} step {p['step']}/{p['steps_per_epoch']} "
-                f"loss {p['loss']:.3e}")
-        if p.get("val_loss") is not None and p["val_loss"] >= 0:
-            line += f" val {p['val_loss']:.3e}"
-        print(line + f" {p['seconds']:.0f} s", end="\n" if p.get("epoch_end") else "", file=sys.stderr, flush=True)
-
-    t1 = time.perf_counter()
-    done = trainer.run(train, val, progress)
-    train_s = time.perf_counter() - t1
-    model = trainer.model()
-    model.save(args.out)
-    summary = dict(model=args.out, variant=args.variant, constraint=tc.constraint.name, epochs=trainer.epoch,
-                   completed=bool(done), frames=int(len(train["features"])), load_s=round(load_s, 2),
-                   train_s=round(train_s, 2), augment_s=round(aug_s, 2),
-                   augment_probability=float(tc.augment_probability) if "features_augmented" in train else 0.0,
-                   augment_copies=int(tc.augment_copies) if "features_augmented" in train else 0,
-                   adam_eps_relative=bool(tc.adam_eps_relative), adam_eps_effective=float(trainer.effective_adam_eps),
-                   geometry=geo, history=trainer.history)
-    if args.report:
-        with open(args.report, "w") as f:
-            json.dump(summary, f, indent=1)
-    print(f"{args.out}: variant {args.variant}, {trainer.epoch} epochs on {summary['frames']} frames "
-          f"in {train_s:.1f} s (data {load_s:.1f} s" + (f", geometry latents {geo['seconds']:.1f} s" if geo else "")
-          + ")")
-    return 0
 
 
 def _errors(pred: np.ndarray, gt: np.ndarray, lips: np.ndarray) -> tuple[float, float]:
@@ -179,10 +134,11 @@ def _errors(pred: np.ndarray, gt: np.ndarray, lips: np.ndarray) -> tuple[float, 
     return float(d.mean()), float((d[:, lips] ** 2).max(1).mean())
 
 
-def evaluate(model, ds: vocaset.VocaSet, split: str, *, features: str = "native", style=MEAN_STYLE,
+def evaluate(model, ds: vocaset.VocaSet, split: str, *, features=None, style=MEAN_STYLE,
              lips: Optional[np.ndarray] = None, noise: bool = False,
              progress: Optional[Callable[[int, int], None]] = None) -> dict:
     """Per-speaker and mean errors of ``model`` on a split (see the module docstring).
+    ``features``: the front end (name, alias or FrontEnd; default: the model's).
     ``style``: as gdpnet.bake.resolve_style takes it; the default, the mean of the training
     identities, because an unseen speaker matches none of them (on the synthetic corpus's
     validation speakers it gave 0.056 mm where identity 0 gave 0.070)."""
@@ -190,11 +146,13 @@ def evaluate(model, ds: vocaset.VocaSet, split: str, *, features: str = "native"
         raise ValueError(f"the model has {model.num_vertices} vertices, the data {ds.num_vertices}")
     if lips is None:
         lips = lip_vertices(ds)
-    fps = corpus_fps(ds)
-    fn = native_features(fps) if features == "native" else None
+    fe = model_front_end(model) if features is None else frontends.get(features)
+    source = feature_source(ds, fe)
+    fn = source["features_fn"]
     style_name, style = str(style), resolve_style(model, style)
-    if noise and features != "native":
-        raise ValueError("the noise column needs features computed from audio (--features native)")
+    if noise and not fe.computes_from_audio:
+        raise ValueError(f"the noise column needs features computed from audio; the '{fe.name}' "
+                         "front end cannot compute them")
     pairs = ds.available(split)
     if not pairs:
         raise ValueError(f"{ds.root}: no sentences in split '{split}'")
@@ -202,7 +160,7 @@ def evaluate(model, ds: vocaset.VocaSet, split: str, *, features: str = "native"
     for k, (subj, sent) in enumerate(pairs):
         gt = ds.sentence_vertices(subj, sent)
         tmpl = ds.templates[subj]
-        feats = ds.sentence_features(subj, sent, fn)
+        feats = ds.sentence_features(subj, sent, **source)
         f = min(len(gt), len(feats))
         pred = model.predict(feats[:f], tmpl, style=style)
         mve, lve = _errors(pred, gt[:f], lips)
@@ -267,24 +225,166 @@ def summarise(sums: Dict[str, dict]) -> dict:
     return {"speakers": speakers, "mean": mean}
 
 
-def eval_command(args) -> int:
-    model = nat.Model.load(args.model)
+def mean_displacement_baseline(ds: vocaset.VocaSet) -> np.ndarray:
+    """Mean over the training split's frames of (vertices - the speaker's template): (N, 3)."""
+    acc, frames = np.zeros((ds.num_vertices, 3), np.float64), 0
+    for subj, sent in ds.available("train"):
+        v = ds.sentence_vertices(subj, sent)
+        acc += (np.asarray(v, np.float64) - ds.templates[subj]).sum(0)
+        frames += len(v)
+    if frames == 0:
+        raise ValueError(f"{ds.root}: the training split has no frames")
+    return (acc / frames).astype(np.float32)
+
+
+def evaluate_baseline(ds: vocaset.VocaSet, split: str, mean_disp: np.ndarray, lips: np.ndarray) -> dict:
+    """The reference: every frame predicted as its speaker's template + ``mean_disp``."""
+    sums: Dict[str, dict] = {}
+    for subj, sent in ds.available(split):
+        gt = ds.sentence_vertices(subj, sent)
+        mve, lve = _errors(np.broadcast_to(ds.templates[subj] + mean_disp, gt.shape), gt, lips)
+        accumulate(sums, subj, {"mve": mve, "lve": lve}, len(gt))
+    return summarise(sums)
+
+
+# --- the train command ------------------------------------------------------------------
+
+def add_train_arguments(t) -> None:
+    t.add_argument("--data", required=True, help="VOCASET-format folder (VOCASET or gdpnet synth output)")
+    t.add_argument("--out", required=True, help="model file to write (.safetensors)")
+    t.add_argument("--variant", default="f", choices=list("abcdef"))
+    t.add_argument("--constraint", choices=["none", "huber", "hsic", "nhsic"],
+                   help="override the variant's geometry constraint")
+    t.add_argument("--epochs", type=int, default=50)
+    t.add_argument("--lambda1", type=float, help="weight of the geometry constraint (default: the paper's 0.1)")
+    t.add_argument("--seed", type=int, default=0)
+    t.add_argument("--threads", type=int, default=0, help="0 = all cores")
+    t.add_argument("--learning-rate", type=float, default=0.0, help="0 = the paper's 1e-4")
+    t.add_argument("--features", default=frontends.DEFAULT.alias, choices=frontends.aliases(),
+                   help=f"speech front end (gdpnet.frontends; default {frontends.DEFAULT.alias})")
+    t.add_argument("--cache", help="folder for a float32 cache of the split's vertices")
+    t.add_argument("--checkpoint", help="write a resumable checkpoint here during training")
+    t.add_argument("--resume", help="resume from this checkpoint")
+    t.add_argument("--no-validation", action="store_true")
+    t.add_argument("--mesh", help="mesh with the data's topology for the MGCN (default: DIR/template.ply)")
+    t.add_argument("--mgcn", help="MGCN file: reused when it exists, else the trained one is saved there")
+    t.add_argument("--mgcn-epochs", type=int, default=geometry.MGCN_EPOCHS,
+                   help=f"MGCN training epochs (default {geometry.MGCN_EPOCHS})")
+    t.add_argument("--report", help="write a JSON summary (history, times) here")
+    t.add_argument("--absolute-eps", action="store_true",
+                   help="Adam's eps absolute (1e-8, as docs/spec.md §4 writes it) instead of relative to the "
+                        "data's scale")
+    t.add_argument("--augment", type=float, default=0.5,
+                   help="probability that a training pair sees a noisy copy of its audio (gdpnet.augment; "
+                        "default 0.5, 0 = off)")
+    t.add_argument("--augment-copies", type=int, default=AUGMENT_COPIES,
+                   help=f"degraded renderings of every training sentence (default {AUGMENT_COPIES}; each "
+                        "costs about 5 s and 210 MB at VOCASET size)")
+
+
+def spec_from_args(args, front_end: frontends.FrontEnd) -> training.TrainSpec:
+    """The TrainSpec of the train command's arguments."""
+    return training.TrainSpec(
+        variant=args.variant, epochs=args.epochs, seed=args.seed, threads=args.threads,
+        learning_rate=args.learning_rate or None, lambda1=args.lambda1, constraint=args.constraint,
+        feature_type=front_end.name, augment_probability=args.augment, augment_copies=args.augment_copies,
+        absolute_eps=args.absolute_eps, checkpoint=args.checkpoint, resume=args.resume)
+
+
+def epoch_progress(epochs: int) -> Callable[[dict], None]:
+    """The train command's progress line: epoch, step, loss, validation loss, seconds."""
+    width = len(str(epochs))
+
+    def progress(p):
+        line = (f"train: epoch {p['epoch'] + 1:>{width}}/{p['epochs']} step {p['step']}/{p['steps_per_epoch']} "
+                f"loss {p['loss']:.3e}")
+        if p.get("val_loss") is not None and p["val_loss"] >= 0:
+            line += f" val {p['val_loss']:.3e}"
+        console.progress(line + f" {p['seconds']:.0f} s", end=bool(p.get("epoch_end")))
+
+    return progress
+
+
+def run_train(args) -> int:
+    fe = frontends.get(args.features)
     ds = vocaset.VocaSet(args.data)
-    features = "native" if model.feature_type == nat.NATIVE_FEATURE_TYPE else "deepspeech"
+    t0 = time.perf_counter()
+    train, tinfo = load_split(ds, "train", fe, args.cache)
+    val = None
+    if not args.no_validation and ds.split_sentences("val"):
+        val, _ = load_split(ds, "val", fe, args.cache)
+    load_s = time.perf_counter() - t0
+    run_spec = spec_from_args(args, fe)
+    prepared = {"augment_s": 0.0, "geometry": {}}
+
+    def prepare(tc: nat.TrainConfig) -> None:
+        # A resumed run augments as its checkpoint says; a new one as asked.
+        wanted = tc.augment_probability if args.resume else args.augment
+        if wanted > 0 and not fe.noise_augmentation:
+            console.say(f"train: noise augmentation needs features computed from audio; off for {fe.description}")
+        elif wanted > 0:
+            prepared["augment_s"] = add_augmentation(ds, train, tinfo, fe, wanted, seed=tc.seed,
+                                                     copies=tc.augment_copies, progress=augmentation_progress)
+        if tc.constraint != nat.Constraint.NONE:
+            t_geo = time.perf_counter()
+            train["rhat"], geo = geometry.latents_for(ds, train, args.mgcn, seed=tc.seed, mesh=args.mesh,
+                                                      threads=args.threads, epochs=args.mgcn_epochs,
+                                                      progress=console.say)
+            geo["seconds"] = time.perf_counter() - t_geo
+            prepared["geometry"] = geo
+
+    result = training.run_training(run_spec, train, ds.train_subjects, validation=val, fps=corpus_fps(ds),
+                                   prepare=prepare, progress=epoch_progress(args.epochs))
+    result.model.save(args.out)
+    tc, geo, augmented = result.train_config, prepared["geometry"], "features_augmented" in train
+    summary = dict(model=args.out, variant=args.variant, constraint=tc.constraint.name, epochs=result.epochs,
+                   completed=result.completed, frames=int(len(train["features"])), load_s=round(load_s, 2),
+                   train_s=round(result.run_s, 2), augment_s=round(prepared["augment_s"], 2),
+                   augment_probability=float(tc.augment_probability) if augmented else 0.0,
+                   augment_copies=int(tc.augment_copies) if augmented else 0,
+                   adam_eps_relative=bool(tc.adam_eps_relative), adam_eps_effective=result.effective_adam_eps,
+                   geometry=geo, history=result.history)
+    if args.report:
+        with open(args.report, "w") as f:
+            json.dump(summary, f, indent=1)
+    print(f"{args.out}: variant {args.variant}, {result.epochs} epochs on {summary['frames']} frames "
+          f"in {result.run_s:.1f} s (data {load_s:.1f} s"
+          + (f", geometry latents {geo['seconds']:.1f} s" if geo else "") + ")")
+    return 0
+
+
+# --- the eval command -------------------------------------------------------------------
+
+def add_eval_arguments(e) -> None:
+    e.add_argument("--model", required=True)
+    e.add_argument("--data", required=True)
+    e.add_argument("--split", default="test", choices=["train", "val", "test"])
+    e.add_argument("--style", default=MEAN_STYLE,
+                   help="training identity (name or index) to condition on, or 'mean' (default: the mean "
+                        "of the training identities)")
+    e.add_argument("--lips", help="FLAME_masks.json or .pkl: use its 'lips' mask for LVE")
+    e.add_argument("--noise", action="store_true", help="add the noise column (Gaussian, natural, outliers)")
+    e.add_argument("--baseline", action="store_true",
+                   help="also evaluate template + the training frames' mean displacement")
+    e.add_argument("--json", action="store_true")
+
+
+def run_eval(args) -> int:
+    model = bake.load_model(args.model)
+    ds = vocaset.VocaSet(args.data)
+    fe = model_front_end(model)
     lips = lip_vertices(ds, args.lips)
     style = int(args.style) if args.style.isdigit() else args.style
 
     def progress(done, total):
-        print(f"\reval: {done}/{total} sentences", end="", file=sys.stderr, flush=True)
+        console.progress(f"eval: {done}/{total} sentences")
 
-    res = evaluate(model, ds, args.split, features=features, style=style, lips=lips, noise=args.noise,
+    res = evaluate(model, ds, args.split, features=fe, style=style, lips=lips, noise=args.noise,
                    progress=progress)
-    print(file=sys.stderr)
+    console.end_line()
     res["model"] = args.model
     if args.baseline:
-        from . import ablation
-
-        res["baseline"] = ablation.evaluate_baseline(ds, args.split, ablation.mean_displacement_baseline(ds), lips)
+        res["baseline"] = evaluate_baseline(ds, args.split, mean_displacement_baseline(ds), lips)
     if args.json:
         print(json.dumps(res))
         return 0
@@ -297,55 +397,3 @@ def eval_command(args) -> int:
         b = res["baseline"]["mean"]
         print("template + mean displacement".ljust(28) + f"{b['mve_mm']:10.3f}{b['lve_mm']:10.3f}")
     return 0
-
-
-def add_parsers(sub) -> None:
-    t = sub.add_parser("train", help="train a model on a VOCASET-format folder",
-                       description="Trains one of the paper's variants (a-f) on the folder's training "
-                                   "split, validating on its validation split each epoch.")
-    t.add_argument("--data", required=True, help="VOCASET-format folder (VOCASET or gdpnet synth output)")
-    t.add_argument("--out", required=True, help="model file to write (.safetensors)")
-    t.add_argument("--variant", default="f", choices=list("abcdef"))
-    t.add_argument("--constraint", choices=["none", "huber", "hsic", "nhsic"],
-                   help="override the variant's geometry constraint")
-    t.add_argument("--epochs", type=int, default=50)
-    t.add_argument("--lambda1", type=float, help="weight of the geometry constraint (default: the paper's 0.1)")
-    t.add_argument("--seed", type=int, default=0)
-    t.add_argument("--threads", type=int, default=0, help="0 = all cores")
-    t.add_argument("--learning-rate", type=float, default=0.0, help="0 = the paper's 1e-4")
-    t.add_argument("--features", default="native", choices=["native", "deepspeech"])
-    t.add_argument("--cache", help="folder for a float32 cache of the split's vertices")
-    t.add_argument("--checkpoint", help="write a resumable checkpoint here during training")
-    t.add_argument("--resume", help="resume from this checkpoint")
-    t.add_argument("--no-validation", action="store_true")
-    t.add_argument("--mesh", help="mesh with the data's topology for the MGCN (default: DIR/template.ply)")
-    t.add_argument("--mgcn", help="MGCN file: reused when it exists, else the trained one is saved there")
-    t.add_argument("--mgcn-epochs", type=int, default=8, help="MGCN training epochs (default 8)")
-    t.add_argument("--report", help="write a JSON summary (history, times) here")
-    t.add_argument("--absolute-eps", action="store_true",
-                   help="Adam's eps absolute (the SPEC literally) instead of relative to the data's scale")
-    t.add_argument("--augment", type=float, default=0.5,
-                   help="probability that a training pair sees a noisy copy of its audio (gdpnet.augment; "
-                        "default 0.5, 0 = off)")
-    t.add_argument("--augment-copies", type=int, default=AUGMENT_COPIES,
-                   help=f"degraded renderings of every training sentence (default {AUGMENT_COPIES}; each "
-                        "costs about 5 s and 210 MB at VOCASET size)")
-    t.set_defaults(func=train_command)
-
-    e = sub.add_parser("eval", help="mean vertex error and LVE of a model on a split")
-    e.add_argument("--model", required=True)
-    e.add_argument("--data", required=True)
-    e.add_argument("--split", default="test", choices=["train", "val", "test"])
-    e.add_argument("--style", default=MEAN_STYLE,
-                   help="training identity (name or index) to condition on, or 'mean' (default: the mean "
-                        "of the training identities)")
-    e.add_argument("--lips", help="FLAME_masks.json or .pkl: use its 'lips' mask for LVE")
-    e.add_argument("--noise", action="store_true", help="add the noise column (Gaussian, natural, outliers)")
-    e.add_argument("--baseline", action="store_true",
-                   help="also evaluate template + the training frames' mean displacement")
-    e.add_argument("--json", action="store_true")
-    e.set_defaults(func=eval_command)
-
-    from . import ablation
-
-    ablation.add_parser(sub)

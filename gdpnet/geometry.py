@@ -1,4 +1,4 @@
-"""Geometry latents r_hat for the constrained variants (SPEC section 3).
+"""Geometry latents r_hat for the constrained variants (docs/spec.md §3).
 
 The MGCN autoencoder (``gdpnet.MGCN``, docs/mgcn.md) is trained on the training frames'
 displacements from their speaker's template, then encodes every training frame once; the

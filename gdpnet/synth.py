@@ -1,4 +1,4 @@
-"""The synthetic talking-head corpus (SPEC section 5), written in VOCASET's file format.
+"""The synthetic talking-head corpus (docs/spec.md §5), written in VOCASET's file format.
 
 Every sentence is spoken by espeak-ng (``gdpnet.synthesize``); its phoneme events drive
 the articulation track (``gdpnet.articulation_track``) and the mouth rig built on the
@@ -71,6 +71,22 @@ TEMPLATE_MESH = "template.ply"
 MIN_SECONDS, MAX_SECONDS = 3.0, 5.0
 
 
+class SpeechUnavailable(RuntimeError):
+    """This build of the native module has no speech synthesiser (the portable module)."""
+
+
+def synthesize(text: str, **voice) -> dict:
+    """gdpnet.synthesize; SpeechUnavailable when the build has no speech synthesiser."""
+    from . import _native as nat
+
+    try:
+        return nat.synthesize(text, **voice)
+    except RuntimeError as exc:
+        if "no speech synthesiser" in str(exc):
+            raise SpeechUnavailable(str(exc)) from exc
+        raise
+
+
 def make_sentence(rng: np.random.Generator, pick: Optional[list] = None) -> str:
     """A random sentence from the word lists, or the one whose parts are ``pick`` (indices)."""
     words = [part[i] if pick else rng.choice(part) for part, i in zip(_PARTS, pick or [0] * len(_PARTS))]
@@ -102,9 +118,7 @@ def speak(text: str, path: str, **voice) -> dict:
     mono WAV at ``path``; returns {'seconds', 'sample_rate', 'phonemes'}."""
     import wave
 
-    from . import _native as nat
-
-    utt = nat.synthesize(text, **voice)
+    utt = synthesize(text, **voice)
     x = np.clip(np.asarray(utt["samples"], np.float64), -1.0, 1.0)
     if x.size == 0:
         raise ValueError(f"espeak-ng produced no audio for {text!r}")
@@ -146,13 +160,13 @@ def _write_corpus(out_dir: str, plan: list, templates: dict, loop: list, fps: fl
     # First pass: audio and tracks (frame counts), then one memory-mapped data_verts.
     rendered, frames_total = [], 0
     for name, key, text, voice, gains, offset in plan:
-        utt = nat.synthesize(text, **voice)
+        utt = synthesize(text, **voice)
         dur = len(utt["samples"]) / utt["sample_rate"]
         if not MIN_SECONDS <= dur <= MAX_SECONDS and text.count(" ") >= 6:
             # keep sentences 3-5 s as VOCASET's: this one sentence is read faster or slower
             target = min(max(dur, MIN_SECONDS + 0.2), MAX_SECONDS - 0.2)
             rate = int(np.clip(np.ceil(voice["rate_wpm"] * dur / target), 80, 450))
-            utt = nat.synthesize(text, **dict(voice, rate_wpm=rate))
+            utt = synthesize(text, **dict(voice, rate_wpm=rate))
             dur = len(utt["samples"]) / utt["sample_rate"]
         track = nat.articulation_track(utt["phonemes"], dur, fps, gains=list(gains), timing_offset_s=offset)
         rendered.append((name, key, text, utt, track))

@@ -1,4 +1,4 @@
-"""VOCASET reader and the official split (SPEC section 5).
+"""VOCASET reader and the official split (docs/spec.md §5).
 
 A VOCASET folder holds::
 
@@ -6,25 +6,26 @@ A VOCASET folder holds::
     templates.pkl                    subject -> (5023, 3)
     raw_audio_fixed.pkl              subject -> sentence -> {'audio': 1-D samples, 'sample_rate'}
     subj_seq_to_idx.pkl              subject -> sentence -> frame -> row of data_verts
-    processed_audio_deepspeech.pkl   subject -> sentence -> {'audio': (F,16,29), 'sample_rate'}  (optional)
+    processed_audio_deepspeech.pkl   subject -> sentence -> {'audio': (F,16,D) DeepSpeech windows,
+                                     'sample_rate'}  (optional)
 
 The pickles were written by Python 2 and are read with :func:`safe_load_pickle`, a
 restricted unpickler that only builds dicts, lists, tuples, numbers, strings and NumPy
-arrays. :class:`VocaSet` builds per-split arrays in the layout ``gdpnet.Trainer`` takes.
+arrays (gdpnet.pickles). :class:`VocaSet` builds per-split arrays in the layout
+``gdpnet.Trainer`` takes.
 
 This module needs only NumPy and the standard library; it does not import the native core.
 """
 from __future__ import annotations
 
-import io
 import os
-import pickle
 import warnings
 from typing import Callable, Dict, List, Optional, Sequence, Tuple, Union
 
 import numpy as np
 
 from . import deepspeech as _ds
+from .pickles import UnsafePickleError, safe_load_pickle, safe_loads_pickle
 
 __all__ = [
     "TRAIN_SUBJECTS", "VAL_SUBJECTS", "TEST_SUBJECTS", "SPLITS", "UnsafePickleError",
@@ -55,99 +56,8 @@ DEEPSPEECH_FILE = "processed_audio_deepspeech.pkl"
 TRAINER_KEYS = ("features", "vertices", "templates", "template_index", "identity", "sequence_start")
 
 
-class UnsafePickleError(ValueError):
-    """A pickle asked for a global outside the allow-list (it was not loaded)."""
-
-
 class VocasetWarning(UserWarning):
     """A recoverable problem in a VOCASET folder (skipped sentence, trimmed frames)."""
-
-
-# ---------------------------------------------------------------------------------------
-# Restricted unpickler
-
-_NUMPY_GLOBALS = {
-    ("multiarray", "_reconstruct"),
-    ("multiarray", "scalar"),
-    ("numeric", "_frombuffer"),   # protocol-5 pickles of arrays
-}
-_ALLOWED = {("numpy", "ndarray"), ("numpy", "dtype"),
-            # Python 3 pickles at protocol <= 2 spell bytes as _codecs.encode(str, 'latin1')
-            # and b'' as bytes(); both only build byte strings.
-            ("_codecs", "encode"), ("builtins", "bytes")}
-for _core in ("numpy.core", "numpy._core"):
-    for _mod, _name in _NUMPY_GLOBALS:
-        _ALLOWED.add((f"{_core}.{_mod}", _name))
-_ALLOWED = frozenset(_ALLOWED)
-_PY2_MODULES = {"__builtin__": "builtins", "copy_reg": "copyreg"}
-_CODECS_ALLOWED = {"latin1", "latin-1", "iso-8859-1", "iso8859-1", "l1"}
-
-
-def _safe_codecs_encode(obj, encoding="utf-8", errors="strict"):
-    import codecs
-    if not isinstance(obj, str) or str(encoding).lower() not in _CODECS_ALLOWED | {"utf-8", "utf8"}:
-        raise UnsafePickleError(f"refused _codecs.encode with {type(obj).__name__} / {encoding!r}")
-    return codecs.encode(obj, encoding, errors)
-
-
-def _safe_bytes(*args):
-    if args and not (len(args) == 1 and isinstance(args[0], (bytes, bytearray))):
-        raise UnsafePickleError("refused builtins.bytes with arguments other than a byte string")
-    return bytes(*args)
-
-
-class _RestrictedUnpickler(pickle.Unpickler):
-    def __init__(self, file, name: str):
-        super().__init__(file, encoding="latin1", fix_imports=True)
-        self._name = name
-
-    def find_class(self, module, name):
-        mod = _PY2_MODULES.get(module, module)
-        if (mod, name) not in _ALLOWED:
-            raise UnsafePickleError(
-                f"{self._name}: refused to load '{module}.{name}' (pickles may only hold dicts, "
-                "lists, numbers, strings and NumPy arrays)")
-        if (mod, name) == ("_codecs", "encode"):
-            return _safe_codecs_encode
-        if (mod, name) == ("builtins", "bytes"):
-            return _safe_bytes
-        if mod.startswith("numpy._core") and not hasattr(np, "_core"):
-            mod = "numpy.core" + mod[len("numpy._core"):]   # numpy-2 pickle read by numpy 1.x
-        elif mod.startswith("numpy.core") and hasattr(np, "_core"):
-            mod = "numpy._core" + mod[len("numpy.core"):]   # avoid numpy 2's deprecation shim
-        return super().find_class(mod, name)
-
-    def persistent_load(self, pid):
-        raise UnsafePickleError(f"{self._name}: refused a persistent id (pickles may only hold dicts, "
-                                "lists, numbers, strings and NumPy arrays)")
-
-
-def safe_loads_pickle(data: bytes, name: str = "pickle"):
-    """Unpickles ``data`` (latin1 for Python 2 strings) admitting only plain data and NumPy arrays.
-
-    Raises UnsafePickleError (a ValueError) naming the refused global, ValueError for a
-    corrupt pickle."""
-    try:
-        return _RestrictedUnpickler(io.BytesIO(data), name).load()
-    except UnsafePickleError:
-        raise
-    except Exception as exc:
-        raise ValueError(f"{name}: not a readable pickle ({type(exc).__name__}: {exc})") from exc
-
-
-def safe_load_pickle(path):
-    """Reads a pickle file with the restricted unpickler (see :func:`safe_loads_pickle`)."""
-    path = os.fspath(path)
-    name = os.path.basename(path)
-    if not os.path.isfile(path):
-        raise ValueError(f"{path}: no such file")
-    with open(path, "rb") as fh:
-        try:
-            return _RestrictedUnpickler(fh, name).load()
-        except UnsafePickleError:
-            raise
-        except Exception as exc:
-            raise ValueError(f"{name}: not a readable pickle ({type(exc).__name__}: {exc})") from exc
 
 
 # ---------------------------------------------------------------------------------------
@@ -159,7 +69,7 @@ def sentence_key(number: int) -> str:
 
 
 def split_sentences(split: str) -> List[Tuple[str, str]]:
-    """(subject, sentence) pairs of the official split, subjects in the SPEC's order."""
+    """(subject, sentence) pairs of the official split, subjects in the order of docs/spec.md §5."""
     if split not in SPLITS:
         raise ValueError(f"unknown split '{split}' (expected one of {', '.join(SPLITS)})")
     subjects, numbers = SPLITS[split]
@@ -203,7 +113,7 @@ class VocaSet:
         self.templates = self._load_templates()
         self.index = self._load_index()
         self._raw_audio = None
-        self._deepspeech = None
+        self._stored: Dict[str, dict] = {}
         self.warnings: List[str] = []
 
     # -- files --------------------------------------------------------------------------
@@ -256,16 +166,23 @@ class VocaSet:
                 raise ValueError(f"{RAW_AUDIO_FILE}: expected a dict subject -> sentence -> audio")
         return self._raw_audio
 
+    def stored_windows(self, name: str = DEEPSPEECH_FILE) -> dict:
+        """A file of the folder holding precomputed feature windows (subject -> sentence ->
+        {'audio': windows}), read on first use."""
+        if name not in self._stored:
+            if not os.path.isfile(self._path(name)):
+                raise ValueError(f"{self.root}: missing {name} (pass features_fn to "
+                                 "compute features from raw_audio_fixed.pkl instead)")
+            data = safe_load_pickle(self._path(name))
+            if not isinstance(data, dict):
+                raise ValueError(f"{name}: expected a dict subject -> sentence -> windows")
+            self._stored[name] = data
+        return self._stored[name]
+
     @property
     def deepspeech(self) -> dict:
-        if self._deepspeech is None:
-            if not os.path.isfile(self._path(DEEPSPEECH_FILE)):
-                raise ValueError(f"{self.root}: missing {DEEPSPEECH_FILE} (pass features_fn to "
-                                 "compute features from raw_audio_fixed.pkl instead)")
-            self._deepspeech = safe_load_pickle(self._path(DEEPSPEECH_FILE))
-            if not isinstance(self._deepspeech, dict):
-                raise ValueError(f"{DEEPSPEECH_FILE}: expected a dict subject -> sentence -> windows")
-        return self._deepspeech
+        """processed_audio_deepspeech.pkl (VOCA's DeepSpeech windows)."""
+        return self.stored_windows(DEEPSPEECH_FILE)
 
     def _warn(self, msg):
         self.warnings.append(msg)
@@ -317,18 +234,21 @@ class VocaSet:
         out[...] = block[inv]
         return out
 
-    def sentence_features(self, subject: str, sentence: str,
-                          features_fn: Optional[FeaturesFn] = None) -> np.ndarray:
+    def sentence_features(self, subject: str, sentence: str, features_fn: Optional[FeaturesFn] = None, *,
+                          windows_file: str = DEEPSPEECH_FILE) -> np.ndarray:
         """(F, 16, D) float32 windows: from ``features_fn(samples, sample_rate)`` on the raw
-        audio, or from processed_audio_deepspeech.pkl when ``features_fn`` is None."""
+        audio, or when ``features_fn`` is None from ``windows_file`` (a file of precomputed
+        windows; by default processed_audio_deepspeech.pkl)."""
         where = f"{subject}/{sentence}"
         if features_fn is None:
-            ds = self.deepspeech
-            if subject not in ds:
-                raise ValueError(f"{DEEPSPEECH_FILE}: no subject '{subject}'")
-            if sentence not in ds[subject]:
-                raise ValueError(f"{DEEPSPEECH_FILE}: subject '{subject}' has no sentence '{sentence}'")
-            return _ds.load_windows_pkl(None, subject, sentence, data=ds)
+            stored = self.stored_windows(windows_file)
+            if subject not in stored:
+                raise ValueError(f"{windows_file}: no subject '{subject}'")
+            if sentence not in stored[subject]:
+                raise ValueError(f"{windows_file}: subject '{subject}' has no sentence '{sentence}'")
+            # VOCA's file holds DeepSpeech windows: their width is checked here too.
+            dim = _ds.NUM_CHARS if windows_file == DEEPSPEECH_FILE else None
+            return _ds.load_windows_pkl(windows_file, subject, sentence, data=stored, feature_dim=dim)
         audio = self.raw_audio
         if subject not in audio:
             raise ValueError(f"{RAW_AUDIO_FILE}: no subject '{subject}'")
@@ -377,15 +297,16 @@ class VocaSet:
         return pairs
 
     def build_split(self, split: str, features_fn: Optional[FeaturesFn] = None, *,
-                    unseen_identity: Union[int, str] = 0, cache_dir=None,
+                    windows_file: str = DEEPSPEECH_FILE, unseen_identity: Union[int, str] = 0, cache_dir=None,
                     sentences: Optional[Sequence[Tuple[str, str]]] = None,
                     return_info: bool = False):
         """Arrays of one split in ``gdpnet.Trainer``'s layout.
 
         features (F,16,D) float32, vertices (F,N,3) float32, templates (T,N,3) float32 (the
         split's subjects in order), template_index (F,) int32, identity (F,) int32 (training
-        subjects 0..7 in the SPEC's order; val/test subjects get ``unseen_identity``, an index
-        or a training subject's name), sequence_start (F,) uint8.
+        subjects 0..7 in the order of docs/spec.md §5; val/test subjects get ``unseen_identity``, an index
+        or a training subject's name), sequence_start (F,) uint8. ``features_fn`` and
+        ``windows_file`` say where the windows come from, as in :meth:`sentence_features`.
 
         Mesh frame i pairs with window i; when a sentence's counts differ the common prefix is
         kept and a warning recorded. With ``cache_dir`` the vertices are written batch by
@@ -409,7 +330,7 @@ class VocaSet:
         for subj, sent in pairs:
             rows = self.sentence_rows(subj, sent)
             try:
-                f = self.sentence_features(subj, sent, features_fn)
+                f = self.sentence_features(subj, sent, features_fn, windows_file=windows_file)
             except ValueError as exc:
                 msg = str(exc)
                 if (" no sentence " in msg) and sentences is None:

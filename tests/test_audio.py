@@ -92,7 +92,7 @@ def test_features_cli(tmp_path):
     assert np.load(out).shape == (45, 16, 40)
     r = subprocess.run([sys.executable, "-m", "gdpnet", "features", str(tmp_path / "nope.wav"), "--out",
                         str(out)], capture_output=True, text=True, env=env, cwd=ROOT)
-    assert r.returncode == 1 and "cannot open" in r.stderr
+    assert r.returncode == 2 and "gdpnet features: error:" in r.stderr and "cannot open" in r.stderr
 
 
 def test_files_from_ffmpeg(tmp_path):

@@ -146,7 +146,7 @@ def test_feature_type_mismatch_is_refused_naming_both(native, ds, speech):
 def test_deepspeech_inputs(ds, tmp_path):
     model, template, windows, d = ds
     plan = bake.plan_bake(model, template, features=str(d / "ds.npy"), scene_fps=60, mode="per-frame")
-    ref = model.predict(windows, template)
+    ref = model.predict(windows, template, style=bake.mean_style(model))  # the bake's default style
     assert np.abs(plan.frame_vertices() - ref).max() <= 1e-5 and plan.audio is None
     one = tmp_path / "one.pkl"
     with open(one, "wb") as f:
@@ -199,7 +199,10 @@ def test_template_and_file_errors(native, speech, tmp_path):
 
 def test_styles(native):
     model, _, _ = native
-    assert np.array_equal(bake.resolve_style(model, None), [1, 0])
+    np.testing.assert_allclose(bake.resolve_style(model, None), [0.5, 0.5])  # the default: mean
+    np.testing.assert_allclose(bake.mean_style(model), [0.5, 0.5])
+    assert np.array_equal(bake.resolve_style(model, "alice"), [1, 0])
+    assert np.array_equal(bake.resolve_style(model, 0), [1, 0])
     assert np.array_equal(bake.resolve_style(model, "bob"), [0, 1])
     assert np.array_equal(bake.resolve_style(model, "1"), [0, 1])
     np.testing.assert_allclose(bake.resolve_style(model, "alice=1, bob=3"), [0.25, 0.75])

@@ -69,7 +69,7 @@ def test_mean_displacement_baseline_by_hand(tiny):
 
 
 def test_metrics_by_hand(tiny):
-    """evaluate() agrees with the SPEC's formulas computed here from the predictions."""
+    """evaluate() agrees with the formulas of docs/spec.md §7 computed here from the predictions."""
     ds = vocaset.VocaSet(tiny)
     names = ds.train_subjects
     data, _ = experiment.load_split(ds, "train")

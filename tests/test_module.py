@@ -219,7 +219,7 @@ def test_cli_help_and_info(trained, tmp_path):
     info = json.loads(r.stdout)
     assert info["identities"] == ["alice", "bob"] and info["num_vertices"] == 30
     r = _run_cli("info", str(tmp_path / "nope.safetensors"))
-    assert r.returncode == 1 and "cannot open" in r.stderr
+    assert r.returncode == 2 and "nope.safetensors does not exist" in r.stderr
 
 
 def test_cli_bench_json_lines():

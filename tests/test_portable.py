@@ -59,10 +59,10 @@ pytestmark = pytest.mark.skipif(
 
 def _load_script(name):
     """scripts/portable/<name>.py as a module."""
-    spec = importlib.util.spec_from_file_location(
+    found = importlib.util.spec_from_file_location(
         name, os.path.join(ROOT, "scripts", "portable", f"{name}.py"))
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
+    mod = importlib.util.module_from_spec(found)
+    found.loader.exec_module(mod)
     return mod
 
 

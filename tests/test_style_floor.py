@@ -17,9 +17,9 @@ def corpus(tmp_path_factory):
 
 
 def _script():
-    spec = importlib.util.spec_from_file_location("style_floor", os.path.join(ROOT, "scripts", "style_floor.py"))
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
+    found = importlib.util.spec_from_file_location("style_floor", os.path.join(ROOT, "scripts", "style_floor.py"))
+    mod = importlib.util.module_from_spec(found)
+    found.loader.exec_module(mod)
     return mod
 
 
@@ -42,9 +42,9 @@ def test_refuses_a_folder_that_is_not_a_corpus(tmp_path):
 
 
 def _basis_script():
-    spec = importlib.util.spec_from_file_location("basis_floor", os.path.join(ROOT, "scripts", "basis_floor.py"))
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
+    found = importlib.util.spec_from_file_location("basis_floor", os.path.join(ROOT, "scripts", "basis_floor.py"))
+    mod = importlib.util.module_from_spec(found)
+    found.loader.exec_module(mod)
     return mod
 
 

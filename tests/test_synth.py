@@ -105,7 +105,7 @@ def test_train_on_the_synthetic_corpus(corpus):
 
 
 def test_lip_opening_amplitude(corpus):
-    """Open vowels open the demo head's lips by about 10-15 mm at their peak (SPEC 5)."""
+    """Open vowels open the demo head's lips by about 10-15 mm at their peak (docs/spec.md §5)."""
     out, info, head = corpus
     ds = vocaset.VocaSet(out)
     peaks = []
