@@ -1,4 +1,4 @@
-// Tests of gdpnet::mesh: PLY/OBJ read and write, OBJ sequences, .npy.
+// Tests of gdpnet::mesh: PLY/OBJ read and write, OBJ sequences.
 #include "gdpnet/io/mesh.h"
 
 #include <gtest/gtest.h>
@@ -92,29 +92,6 @@ void expect_format_error(Fn fn, const std::string& needle) {
     EXPECT_NE(std::string(e.what()).find(needle), std::string::npos)
         << "message: " << e.what() << " lacks '" << needle << "'";
   }
-}
-
-std::string run_cmd(const std::string& cmd, int* rc) {
-  std::string out;
-  FILE* p = ::popen(cmd.c_str(), "r");
-  if (!p) {
-    *rc = -1;
-    return out;
-  }
-  char buf[256];
-  while (std::fgets(buf, sizeof buf, p)) out += buf;
-  *rc = ::pclose(p);
-  return out;
-}
-
-bool have_numpy() {
-  static int ok = -1;
-  if (ok < 0) {
-    int rc = 0;
-    run_cmd("/usr/bin/python3 -c 'import numpy' 2>/dev/null", &rc);
-    ok = rc == 0 ? 1 : 0;
-  }
-  return ok == 1;
 }
 
 }  // namespace
@@ -269,54 +246,4 @@ TEST(Mesh, ObjSequence) {
     EXPECT_TRUE(r.F == m.F);
     EXPECT_EQ(0, std::memcmp(r.V.data(), frames.data() + f * N * 3, sizeof(float) * N * 3));
   }
-}
-
-TEST(Mesh, NpyRoundTripAndNumpyReads) {
-  const std::vector<int64_t> shape = {2, 5, 3};
-  std::vector<float> d(30);
-  for (size_t i = 0; i < d.size(); ++i) d[i] = float(i) / 7.0f - 1.0f;
-  const std::string p = tmp("a.npy");
-  gdpnet::mesh::write_npy(p, d.data(), shape);
-  const std::string bytes = read_bytes(p);
-  const size_t hl = static_cast<unsigned char>(bytes[8]) | (static_cast<unsigned char>(bytes[9]) << 8);
-  EXPECT_EQ((10 + hl) % 64, 0u);
-  EXPECT_EQ(bytes[10 + hl - 1], '\n');
-  const auto a = gdpnet::mesh::read_npy_float32(p);
-  EXPECT_EQ(a.shape, shape);
-  ASSERT_EQ(a.data.size(), d.size());
-  EXPECT_EQ(0, std::memcmp(a.data.data(), d.data(), d.size() * 4));
-
-  if (!have_numpy()) GTEST_SKIP() << "/usr/bin/python3 lacks numpy: skipping the numpy checks";
-  int rc = 0;
-  std::string out = run_cmd("/usr/bin/python3 -c \"import numpy; a=numpy.load('" + p +
-                                "'); print(a.shape, a.dtype, float(a[1,4,2]))\"",
-                            &rc);
-  EXPECT_EQ(rc, 0);
-  ASSERT_GT(out.size(), 18u) << out;
-  EXPECT_EQ(std::strtod(out.c_str() + 18, nullptr), double(d[29])) << out;
-  EXPECT_EQ(out.rfind("(2, 5, 3) float32", 0), 0u) << out;
-}
-
-TEST(Mesh, NpyFromNumpy) {
-  if (!have_numpy()) GTEST_SKIP() << "/usr/bin/python3 lacks numpy: skipping";
-  const std::string p32 = tmp("np32.npy"), p64 = tmp("np64.npy"), pf = tmp("npf.npy"),
-                    pi = tmp("npi.npy");
-  int rc = 0;
-  run_cmd("/usr/bin/python3 -c \"import numpy as np; a=np.arange(24,dtype=np.float64).reshape(2,4,3)/3;"
-          " np.save('" + p32 + "', a.astype(np.float32)); np.save('" + p64 + "', a);"
-          " np.save('" + pf + "', np.asfortranarray(a)); np.save('" + pi + "', np.arange(4))\"",
-          &rc);
-  ASSERT_EQ(rc, 0);
-  for (const std::string& p : {p32, p64}) {
-    const auto a = gdpnet::mesh::read_npy_float32(p);
-    EXPECT_EQ(a.shape, (std::vector<int64_t>{2, 4, 3}));
-    ASSERT_EQ(a.data.size(), 24u);
-    for (int i = 0; i < 24; ++i) EXPECT_EQ(a.data[size_t(i)], float(double(i) / 3)) << p << i;
-  }
-  expect_format_error([&] { gdpnet::mesh::read_npy_float32(pf); }, "fortran_order");
-  expect_format_error([&] { gdpnet::mesh::read_npy_float32(pi); }, "unsupported dtype");
-  const std::string b = read_bytes(p32);
-  write_bytes(tmp("npt.npy"), b.substr(0, b.size() - 3));
-  expect_format_error([&] { gdpnet::mesh::read_npy_float32(tmp("npt.npy")); }, "truncated data");
-  expect_format_error([&] { gdpnet::mesh::read_npy_float32(tmp("nope.npy")); }, "file not found");
 }

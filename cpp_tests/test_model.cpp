@@ -18,7 +18,7 @@ using gdpnet::testing::toy_config;
 namespace {
 std::string temp_path(const std::string& name) { return gdpnet::testing::temp_file("gdpnet_model_tests", name); }
 
-// A briefly trained model (1 epoch) and the data it came from.
+// A model trained for 1 epoch and the data it came from.
 struct Fixture {
   gdpnet::testing::ToyData data;
   std::unique_ptr<Model> model;
@@ -119,6 +119,9 @@ TEST(Model, StylesMixAndRefuseBadInput) {
   const Model& m = *fixture().model;
   const auto mix = m.normalize_style({1.f, 3.f});
   EXPECT_FLOAT_EQ(mix[0], 0.25f);
+  // The mean style: equal weights, what normalising equal weights gives.
+  EXPECT_EQ(m.mean_style(), (std::vector<float>{0.5f, 0.5f}));
+  EXPECT_EQ(m.mean_style(), m.normalize_style({1.f, 1.f}));
   EXPECT_THROW(m.style_from_index(2), InvalidArgument);
   EXPECT_THROW(m.style_from_name("carol"), InvalidArgument);
   EXPECT_THROW(m.normalize_style({0.f, 0.f}), InvalidArgument);

@@ -1,10 +1,11 @@
-"""Type stub of the compiled module gdpnet._native (see native/python/module.cpp)."""
+"""Type stub of the compiled module gdpnet._native (native/python/: convert.h and one bind_*.cpp per area)."""
 from typing import Callable, Optional, Sequence, Union, overload
 
 import numpy as np
 import numpy.typing as npt
 
 __version__: str
+build_info: dict  # isa, target, compiler, glibc_headers, openmp
 MODEL_FORMAT_VERSION: int
 
 class FormatError(ValueError): ...
@@ -53,11 +54,15 @@ class TrainConfig:
     progress_every: int
     checkpoint_path: str
     checkpoint_every_steps: int
+    augment_probability: float
+    augment_copies: int
     def validate(self) -> None: ...
     def to_json(self) -> str: ...
 
 def apply_variant(variant: str, model_config: ModelConfig, train_config: TrainConfig) -> None: ...
 
+# None: the mean style (equal weights over the model's identities); an identity index or
+# name; or weights over the identities (normalised to sum 1).
 Style = Union[None, int, str, Sequence[float], npt.NDArray[np.float32]]
 Progress = Optional[Callable[[int, int], None]]
 Cancel = Optional[Callable[[], bool]]
@@ -144,7 +149,7 @@ class MouthRig:
 def boundary_loops(faces: npt.ArrayLike) -> list[list[int]]: ...
 def find_mouth_loop(vertices: npt.ArrayLike, faces: npt.ArrayLike) -> list[int]: ...
 
-# MGCN geometry autoencoder (native/python/mgcn_bindings.cpp, docs/mgcn.md)
+# MGCN geometry autoencoder (native/python/bind_mgcn.cpp, docs/mgcn.md)
 class MeshHierarchy:
     def __init__(self, vertices: npt.ArrayLike, faces: npt.ArrayLike,
                  factors: Sequence[float] = (4, 4, 4, 4)) -> None: ...

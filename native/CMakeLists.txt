@@ -1,6 +1,7 @@
-# One folder per concern (src/ mirrors include/gdpnet/): layers/ (shared by both networks),
-# model/ (the GDPnet network, its trainer and file format), mgcn/ (the geometry
-# autoencoder), io/ (audio, features, meshes), synth/ (the synthetic corpus).
+# One folder per concern (src/ mirrors include/gdpnet/): layers/ and optim/ (Adam, weight
+# initialisation) shared by both networks, model/ (the GDPnet network, its trainer and
+# file format), mgcn/ (the geometry autoencoder), io/ (audio, features, meshes), synth/
+# (the synthetic corpus).
 file(GLOB_RECURSE GDPNET_CORE_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/*.cpp)
 add_library(gdpnet_core STATIC ${GDPNET_CORE_SOURCES})
 target_include_directories(gdpnet_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include
@@ -17,13 +18,14 @@ target_compile_options(gdpnet_core PRIVATE ${GDPNET_WARNINGS} PUBLIC ${GDPNET_OP
 # All parallelism is the core's own (see gdpnet/parallel.h): Eigen stays single-threaded.
 target_compile_definitions(gdpnet_core PUBLIC GDPNET_VERSION="${PROJECT_VERSION}" EIGEN_DONT_PARALLELIZE)
 
+# The bindings: python/convert.h shared by one file per area, module.cpp registering them.
+file(GLOB GDPNET_PYTHON_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/python/*.cpp)
 if(GDPNET_BUILD_PYTHON AND GDPNET_PORTABLE)
   # The distributable module: pybind11 and CPython headers from the portable build's own
   # folders (cmake/PortableDeps.cmake); one exported symbol; the C++ and OpenMP runtimes
   # inside it stay local (cmake/portable_exports.map).
   # libcxx_float_input.cpp: libc++'s streams would refuse subnormal numbers in OBJ/PLY files.
-  add_library(_native MODULE ${CMAKE_CURRENT_SOURCE_DIR}/python/module.cpp
-              ${CMAKE_CURRENT_SOURCE_DIR}/python/mgcn_bindings.cpp
+  add_library(_native MODULE ${GDPNET_PYTHON_SOURCES}
               ${PROJECT_SOURCE_DIR}/scripts/portable/libcxx_float_input.cpp)
   target_include_directories(_native SYSTEM PRIVATE ${GDPNET_HEADERS_DIR} ${GDPNET_PYTHON_INCLUDE})
   set_target_properties(_native PROPERTIES PREFIX "" SUFFIX "${GDPNET_PYTHON_EXT_SUFFIX}"
@@ -36,8 +38,7 @@ if(GDPNET_BUILD_PYTHON AND GDPNET_PORTABLE)
 elseif(GDPNET_BUILD_PYTHON)
   set(PYBIND11_FINDPYTHON ON)
   find_package(pybind11 REQUIRED CONFIG)
-  pybind11_add_module(_native MODULE ${CMAKE_CURRENT_SOURCE_DIR}/python/module.cpp
-                    ${CMAKE_CURRENT_SOURCE_DIR}/python/mgcn_bindings.cpp)
+  pybind11_add_module(_native MODULE ${GDPNET_PYTHON_SOURCES})
 endif()
 if(GDPNET_BUILD_PYTHON)
   target_link_libraries(_native PRIVATE gdpnet_core)

@@ -58,6 +58,9 @@ using AVec = std::vector<T, Eigen::aligned_allocator<T>>;
 /// Cancellation is injected: return true to stop. A null function never cancels.
 using CancelFn = std::function<bool()>;
 
+/// Progress of a long call: done out of total (frames, steps, ...). A null function is silent.
+using ProgressFn = std::function<void(int64_t done, int64_t total)>;
+
 /// Throws InvalidArgument with `what` when `ok` is false.
 inline void require(bool ok, const std::string& what) {
   if (!ok) throw InvalidArgument(what);

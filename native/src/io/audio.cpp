@@ -152,19 +152,6 @@ Decoded load_mono(const std::string& path, int target_rate) {
   return d;
 }
 
-void write_wav16(const std::string& path, const std::vector<float>& x, int sample_rate) {
-  require(sample_rate > 0, "write_wav16: sample_rate must be positive");
-  SF_INFO info;
-  std::memset(&info, 0, sizeof(info));
-  info.samplerate = sample_rate;
-  info.channels = 1;
-  info.format = SF_FORMAT_WAV | SF_FORMAT_PCM_16;
-  SndPtr f(sf_open(path.c_str(), SFM_WRITE, &info));
-  if (!f) fail(path, std::string("cannot write: ") + sf_strerror(nullptr));
-  if (!x.empty() && sf_writef_float(f.get(), x.data(), sf_count_t(x.size())) != sf_count_t(x.size()))
-    fail(path, std::string("cannot write: ") + sf_strerror(f.get()));
-}
-
 // ---------------------------------------------------------------------------- noise
 
 double mean_power(const std::vector<float>& x) {
@@ -223,12 +210,12 @@ std::vector<float> coloured_noise(std::size_t n, double exponent, uint64_t seed)
   for (auto& v : white) v = nd(rng);
   Eigen::FFT<double> fft;
   fft.SetFlag(Eigen::FFT<double>::HalfSpectrum);
-  std::vector<std::complex<double>> spec;
-  fft.fwd(spec, white);
-  spec[0] = 0.0;
-  for (std::size_t k = 1; k < spec.size(); ++k) spec[k] *= std::pow(double(k), -exponent / 2.0);
+  std::vector<std::complex<double>> spectrum;
+  fft.fwd(spectrum, white);
+  spectrum[0] = 0.0;
+  for (std::size_t k = 1; k < spectrum.size(); ++k) spectrum[k] *= std::pow(double(k), -exponent / 2.0);
   std::vector<double> shaped;
-  fft.inv(shaped, spec);
+  fft.inv(shaped, spectrum);
   shaped.resize(n);
   double mean = 0.0;
   for (double v : shaped) mean += v;

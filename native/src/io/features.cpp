@@ -54,7 +54,7 @@ MatR<float> logmel_raw(const float* x, int64_t n) {
   Eigen::FFT<double> fft;
   fft.SetFlag(Eigen::FFT<double>::HalfSpectrum);
   std::vector<double> buf(kNfft, 0.0);
-  std::vector<std::complex<double>> spec;
+  std::vector<std::complex<double>> spectrum;
   VecX<double> power(nb);
   for (int64_t j = 0; j < frames; ++j) {
     const int64_t start = j * kHop - kWinLength / 2;
@@ -63,8 +63,8 @@ MatR<float> logmel_raw(const float* x, int64_t n) {
       buf[i] = (s >= 0 && s < n) ? double(x[s]) * win[i] : 0.0;
     }
     std::fill(buf.begin() + kWinLength, buf.end(), 0.0);
-    fft.fwd(spec, buf);
-    for (int k = 0; k < nb; ++k) power[k] = std::norm(spec[k]);
+    fft.fwd(spectrum, buf);
+    for (int k = 0; k < nb; ++k) power[k] = std::norm(spectrum[k]);
     for (int b = 0; b < kMels; ++b) {
       double e = 0.0;
       for (int k = 0; k < nb; ++k) e += bank(b, k) * power[k];

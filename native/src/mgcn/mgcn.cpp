@@ -3,6 +3,7 @@
 #include "gdpnet/layers/activations.h"
 #include "gdpnet/layers/linear.h"
 #include "gdpnet/model/safetensors.h"
+#include "gdpnet/optim/init.h"
 #include "param_io.h"
 
 #include <nlohmann/json.hpp>
@@ -202,14 +203,12 @@ MGCNNet<T>::MGCNNet(const MGCNConfig& config, const mesh::MeshHierarchy& h) : cf
 
 template <typename T>
 void MGCNNet<T>::init_params(uint64_t seed, T* params) const {
-  std::mt19937_64 rng(seed);
+  optim::UniformSource uniform(seed);
   const MGCNLayout& lay = *layout_;
   std::fill(params, params + lay.total(), T(0));
   auto glorot = [&](int w, int64_t fan_in, int64_t fan_out) {
     const ParamInfo& p = lay.tensors()[size_t(w)];
-    std::uniform_real_distribution<double> u(-1.0, 1.0);
-    const double limit = std::sqrt(6.0 / double(fan_in + fan_out));
-    for (int64_t i = 0; i < p.size; ++i) params[p.offset + i] = T(limit * u(rng));
+    optim::glorot_uniform(uniform, double(fan_in), double(fan_out), p.size, params + p.offset);
   };
   for (const auto& col : lay.enc_w)
     for (int w : col) glorot(w, lay.tensors()[size_t(w)].shape[0], lay.tensors()[size_t(w)].shape[1]);
@@ -504,8 +503,7 @@ MGCN::MGCN(MGCNConfig config, mesh::MeshHierarchy hierarchy, uint64_t seed) : hi
   net_ = std::make_shared<MGCNNet<float>>(config, hier_);
   params_.assign(size_t(net_->layout().total()), 0.f);
   net_->init_params(seed, params_.data());
-  adam_m_.assign(params_.size(), 0.f);
-  adam_v_.assign(params_.size(), 0.f);
+  adam_ = optim::Adam(params_.size());
   mean_.assign(size_t(net_->vertices()) * 3, 0.f);
 }
 
@@ -572,11 +570,15 @@ std::vector<double> MGCN::train(const FrameSource& src, const MGCNTrainOptions& 
   auto seconds = [&] { return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(); };
   std::vector<double> history;
   std::vector<int64_t> order(frames);
+  optim::AdamConfig adam;
+  adam.beta1 = float(opt.beta1);
+  adam.beta2 = float(opt.beta2);
+  adam.eps = float(opt.adam_eps);  // the frames are normalised to unit RMS: an absolute eps
   for (int epoch = 0; epoch < opt.epochs; ++epoch) {
     std::mt19937_64 rng(opt.seed * 1000003ull + uint64_t(epoch));
     order = frames;
     for (int64_t i = n - 1; i > 0; --i) std::swap(order[size_t(i)], order[size_t(rng() % uint64_t(i + 1))]);
-    const double lr = opt.learning_rate * std::pow(opt.lr_decay, epoch);
+    adam.learning_rate = float(opt.learning_rate * std::pow(opt.lr_decay, epoch));
     double epoch_sum = 0;
     int64_t epoch_count = 0;
     for (int64_t s = 0; s < steps; ++s) {
@@ -612,14 +614,7 @@ std::vector<double> MGCN::train(const FrameSource& src, const MGCNTrainOptions& 
       }
       if (error) std::rethrow_exception(error);
       ++steps_;
-      const double b1 = opt.beta1, b2 = opt.beta2;
-      const float c1 = float(1.0 / (1.0 - std::pow(b1, double(steps_))));
-      const float c2 = float(1.0 / (1.0 - std::pow(b2, double(steps_))));
-      for (size_t i = 0; i < params_.size(); ++i) {
-        adam_m_[i] = float(b1) * adam_m_[i] + float(1 - b1) * grads[i];
-        adam_v_[i] = float(b2) * adam_v_[i] + float(1 - b2) * grads[i] * grads[i];
-        params_[i] -= float(lr) * (adam_m_[i] * c1) / (std::sqrt(adam_v_[i] * c2) + float(opt.adam_eps));
-      }
+      adam_.update(adam, steps_, params_.data(), grads.data(), thread_count(opt.threads));
       for (const auto& w : workers) epoch_sum += w.sum;
       epoch_count += int64_t(B) * n3;
       const bool end = s + 1 == steps;

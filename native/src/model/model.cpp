@@ -136,6 +136,11 @@ std::vector<float> Model::style_from_index(int index) const {
   return w;
 }
 
+std::vector<float> Model::mean_style() const {
+  const int s = config().num_identities;
+  return std::vector<float>(size_t(s), float(1.0 / s));
+}
+
 std::vector<float> Model::style_from_name(const std::string& name) const {
   for (size_t i = 0; i < names_.size(); ++i)
     if (names_[i] == name) return style_from_index(int(i));

@@ -9,11 +9,11 @@
 #include "gdpnet/layers/se_attention.h"
 #include "gdpnet/layers/time_pool.h"
 #include "gdpnet/model/parallel.h"
+#include "gdpnet/optim/init.h"
 
 #include <algorithm>
 #include <cmath>
 #include <cstring>
-#include <random>
 
 namespace gdpnet {
 
@@ -108,10 +108,7 @@ Network<T>::Network(const ModelConfig& config) : cfg_(config), layout_(config) {
 
 template <typename T>
 void Network<T>::init_params(uint64_t seed, T* params) const {
-  std::mt19937_64 rng(seed * 0x9E3779B97F4A7C15ull + 0x5EEDull);
-  // Portable uniform in [-1, 1): 53 random bits, no std distribution (whose output
-  // differs between standard libraries).
-  auto uniform = [&rng]() { return double(rng() >> 11) * (2.0 / 9007199254740992.0) - 1.0; };
+  optim::UniformSource uniform(seed);
   std::fill(params, params + layout_.total(), T(0));
   for (int i : layout_.present()) {
     const ParamInfo& p = layout_[i];
@@ -120,8 +117,7 @@ void Network<T>::init_params(uint64_t seed, T* params) const {
     const double fan_in = double(p.size / p.shape[0]);
     const double kernel = p.shape.size() == 3 ? double(p.shape[1]) : 1.0;
     const double fan_out = double(p.shape[0]) * kernel;
-    const double a = std::sqrt(6.0 / (fan_in + fan_out));
-    for (int64_t j = 0; j < p.size; ++j) params[p.offset + j] = T(a * uniform());
+    optim::glorot_uniform(uniform, fan_in, fan_out, p.size, params + p.offset);
   }
 }
 

@@ -55,7 +55,7 @@ constexpr int64_t kBlockCols = 1024;    ///< most columns of X per task of Z = X
 constexpr int64_t kMinBlockCols = 128;  ///< fewest columns of X per task of Z = X^T Q
 constexpr int64_t kDepthRows = 512;     ///< rows per GEMM inside a task of Z = X^T Q
 /// Below this many multiply-adds (or additions) per call a kernel runs on the calling
-/// thread alone: waking a spinning OpenMP team costs more than it saves, a lot more
+/// thread alone: waking spinning OpenMP threads costs more than it saves, a lot more
 /// when the machine is busy.
 constexpr int64_t kMinParallelWork = int64_t{1} << 22;
 

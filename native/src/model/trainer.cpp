@@ -12,7 +12,6 @@
 #include <chrono>
 #include <cmath>
 #include <cstring>
-#include <limits>
 #include <random>
 
 namespace gdpnet {
@@ -23,7 +22,7 @@ namespace {
 constexpr const char* kCheckpointFormat = "gdpnet-checkpoint";
 constexpr int kCheckpointVersion = 1;
 
-/// Sets the calling thread's OpenMP team size for the scope (0 keeps it) and restores it.
+/// The calling thread's OpenMP thread count for the scope (0 keeps it), restored at its end.
 class ThreadScope {
  public:
   explicit ThreadScope(int n) : prev_(omp_get_max_threads()) {
@@ -92,8 +91,7 @@ Trainer::Trainer(ModelConfig model, TrainConfig train, std::vector<std::string> 
   const size_t n = size_t(net_.layout().total());
   params_.assign(n, 0.f);
   grads_.assign(n, 0.f);
-  adam_m_.assign(n, 0.f);
-  adam_v_.assign(n, 0.f);
+  adam_ = optim::Adam(n);
 }
 
 Trainer::~Trainer() = default;
@@ -244,8 +242,7 @@ void Trainer::initialize(const TrainData& train, const PcaConfig& pca_cfg, const
     for (int j = 0; j < c.decoder_hidden; ++j) w2[k * c.decoder_hidden + j] *= scale;
     b2[k] = 0.f;
   }
-  std::fill(adam_m_.begin(), adam_m_.end(), 0.f);
-  std::fill(adam_v_.begin(), adam_v_.end(), 0.f);
+  adam_.reset();
   epoch_ = 0;
   step_in_epoch_ = global_step_ = 0;
   std::fill(std::begin(sums_), std::end(sums_), 0.0);
@@ -255,35 +252,7 @@ void Trainer::initialize(const TrainData& train, const PcaConfig& pca_cfg, const
 }
 
 float Trainer::effective_adam_eps() const {
-  if (!tc_.adam_eps_relative) return tc_.adam_eps;
-  // Kept above float's smallest normal number, so that eps stays a real floor.
-  return std::max(float(double(tc_.adam_eps) * data_scale_), std::numeric_limits<float>::min());
-}
-
-void Trainer::adam_update() {
-  const int64_t n = int64_t(params_.size());
-  const double t = double(global_step_);
-  const float b1 = tc_.beta1, b2 = tc_.beta2, eps = effective_adam_eps();
-  const float c1 = float(1.0 / (1.0 - std::pow(double(b1), t)));
-  const float c2 = float(1.0 / (1.0 - std::pow(double(b2), t)));
-  const float lr = tc_.learning_rate;
-  float *p = params_.data(), *g = grads_.data(), *mm = adam_m_.data(), *vv = adam_v_.data();
-  // Blocks of 16K elements handed out dynamically (robust to a core taken by another process).
-  constexpr int64_t kBlock = 16384;
-  const int64_t blocks = (n + kBlock - 1) / kBlock;
-#pragma omp parallel for schedule(dynamic, 1) if (blocks > 4)
-  for (int64_t b = 0; b < blocks; ++b) {
-    // Bounds hoisted and moments in locals: GCC then vectorises the loop (with IEEE
-    // vsqrtps/vdivps, given -fno-math-errno); the old form with re-read stores ran scalar.
-    const int64_t i0 = b * kBlock, i1 = std::min(n, i0 + kBlock);
-    for (int64_t i = i0; i < i1; ++i) {
-      const float m = b1 * mm[i] + (1.f - b1) * g[i];
-      const float v = b2 * vv[i] + (1.f - b2) * g[i] * g[i];
-      mm[i] = m;
-      vv[i] = v;
-      p[i] -= lr * (m * c1) / (std::sqrt(v * c2) + eps);
-    }
-  }
+  return tc_.adam_eps_relative ? optim::scaled_eps(tc_.adam_eps, data_scale_) : tc_.adam_eps;
 }
 
 void Trainer::gather(const TrainData& d, const std::vector<int64_t>& frame, const std::vector<uint8_t>& source,
@@ -353,7 +322,8 @@ LossTerms Trainer::step(const TrainData& d, const int64_t* current, int P) {
     throw std::runtime_error("training diverged: the loss became " + std::to_string(terms.total) +
                              " at step " + std::to_string(global_step_));
   ++global_step_;
-  adam_update();
+  const optim::AdamConfig adam{tc_.learning_rate, tc_.beta1, tc_.beta2, effective_adam_eps()};
+  adam_.update(adam, global_step_, params_.data(), grads_.data());
   return terms;
 }
 
@@ -498,8 +468,8 @@ void Trainer::save_checkpoint(const std::string& path) const {
                              {"history", hist}}
                             .dump();
   detail::put_params(f, net_.layout(), "param.", params_.data());
-  detail::put_params(f, net_.layout(), "adam_m.", adam_m_.data());
-  detail::put_params(f, net_.layout(), "adam_v.", adam_v_.data());
+  detail::put_params(f, net_.layout(), "adam_m.", adam_.first_moment().data());
+  detail::put_params(f, net_.layout(), "adam_v.", adam_.second_moment().data());
   detail::put_norm(f, norm_);
   st::write_file(path, f);
 }
@@ -535,8 +505,8 @@ std::unique_ptr<Trainer> Trainer::resume(const std::string& path, int epochs_ove
   }
   const ParamLayout& layout = t->net_.layout();
   detail::take_params(f, layout, "param.", t->params_.data(), path);
-  detail::take_params(f, layout, "adam_m.", t->adam_m_.data(), path);
-  detail::take_params(f, layout, "adam_v.", t->adam_v_.data(), path);
+  detail::take_params(f, layout, "adam_m.", t->adam_.first_moment().data(), path);
+  detail::take_params(f, layout, "adam_v.", t->adam_.second_moment().data(), path);
   t->norm_ = detail::take_norm(f, mc.feature_dim, path);
   try {
     t->epoch_ = state.at("epoch").get<int>();

@@ -71,11 +71,6 @@ std::string strip_marks(const std::string& s) {
 }
 }  // namespace
 
-const std::array<const char*, kChannels>& channel_names() {
-  static const std::array<const char*, kChannels> n{"jaw", "round", "protrude", "spread", "close", "tuck"};
-  return n;
-}
-
 std::vector<std::string> split_segments(const std::string& ipa) {
   const std::string s = strip_marks(ipa);
   std::vector<std::string> out;

@@ -13,8 +13,6 @@
 
 namespace gdpnet::speech {
 
-std::string espeak_version() { return ""; }
-
 Utterance synthesize(const std::string&, const Voice&) {
   throw std::runtime_error(
       "synthesize: this build of gdpnet has no speech synthesiser (it was built without espeak-ng, "
@@ -97,15 +95,7 @@ void ensure_initialized() {
   espeak_SetSynthCallback(synth_callback);
   g_rate = rate;
 }
-}  // namespace
 
-std::string espeak_version() {
-  const char* path = nullptr;
-  const char* v = espeak_Info(&path);
-  return v ? v : "";
-}
-
-namespace {
 // Synthesis in the current process (the child of synthesize()).
 Utterance synthesize_here(const std::string& text, const Voice& voice) {
   ensure_initialized();

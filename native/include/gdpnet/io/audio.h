@@ -67,10 +67,6 @@ std::vector<float> resample(const std::vector<float>& x, double in_rate, double 
 /// sample_rate = target_rate, channels = the file's. Throws FormatError as decode.
 Decoded load_mono(const std::string& path, int target_rate = 16000);
 
-/// Writes mono x (n) at sample_rate as a 16-bit PCM WAV (test fixtures and
-/// debugging). Throws FormatError when the file cannot be written.
-void write_wav16(const std::string& path, const std::vector<float>& x, int sample_rate);
-
 // ---------------------------------------------------------------------------
 // Noise for robustness tests. Power is the mean of x^2 over the samples; the SNR
 // is 10 log10(P_signal / P_noise). The added noise is scaled so that its measured

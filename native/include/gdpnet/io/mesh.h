@@ -1,4 +1,4 @@
-// Triangle meshes on disk (PLY, OBJ) and animation output (OBJ sequences, NumPy .npy).
+// Triangle meshes on disk (PLY, OBJ) and animation output (OBJ sequences).
 //
 // Reading and PLY writing go through OpenMesh; OBJ is written by hand (so that every
 // float is printed with %.9g and reads back bit-identical). Vertex order is part of
@@ -70,28 +70,5 @@ void write_mesh(const std::string& path, const Mesh& mesh);
 std::vector<std::string> write_obj_sequence(const std::string& dir, const std::string& prefix,
                                             const float* frames, int64_t n_frames,
                                             const Mesh& topology);
-
-/// Writes a NumPy .npy file, format version 1.0, dtype '<f4', C order; the header is
-/// padded with spaces so that magic + header is a multiple of 64 bytes, ending '\n'.
-///
-/// Inputs:
-///   path   file to write
-///   data   prod(shape) floats, C order
-///   shape  dimensions, e.g. {F, N, 3}; each >= 0 ({} writes a scalar)
-/// Throws InvalidArgument (null data with a non-empty shape, negative dimension) or
-/// FormatError (I/O).
-void write_npy(const std::string& path, const float* data, const std::vector<int64_t>& shape);
-
-/// An array read from a .npy file.
-struct NpyArray {
-  std::vector<int64_t> shape;  ///< dimensions, C order
-  AVec<float> data;            ///< prod(shape) values
-};
-
-/// Reads a .npy file (versions 1.0, 2.0, 3.0) of dtype '<f4' or '<f8' (converted to
-/// float), C order. Throws FormatError("read_npy_float32: <path>: <problem>") for a
-/// missing file, bad magic, malformed header, fortran_order True, another dtype, or
-/// data shorter than the shape says; the allocation is bounded by the file size.
-NpyArray read_npy_float32(const std::string& path);
 
 }  // namespace gdpnet::mesh

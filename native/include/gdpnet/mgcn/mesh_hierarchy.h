@@ -1,4 +1,4 @@
-// Mesh hierarchy of the MGCN geometry autoencoder (SPEC section 3, COMA recipe):
+// Mesh hierarchy of the MGCN geometry autoencoder (docs/spec.md §3, COMA recipe):
 // repeated quadric edge collapse (OpenMesh's DecimaterT + ModQuadricT), down-sampling
 // by selecting the surviving vertices, up-sampling by barycentric weights of each fine
 // vertex's projection onto the nearest coarse triangle, and the rescaled normalised

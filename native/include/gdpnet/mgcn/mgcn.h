@@ -1,4 +1,4 @@
-// MGCN geometry autoencoder (SPEC section 3): the mesh encoder whose latent r_hat(y)
+// MGCN geometry autoencoder (docs/spec.md §3): the mesh encoder whose latent r_hat(y)
 // GDPnet's latent is constrained towards. Multi-column Chebyshev graph convolutions
 // (Li et al. 2019) on the COMA recipe (Ranjan et al. 2018), see docs/mgcn.md.
 //
@@ -21,7 +21,8 @@
 #include "gdpnet/common.h"
 #include "gdpnet/layers/cheb_conv.h"
 #include "gdpnet/mgcn/mesh_hierarchy.h"
-#include "gdpnet/model/model.h"  // ParamInfo, ProgressFn
+#include "gdpnet/model/model.h"  // ParamInfo
+#include "gdpnet/optim/adam.h"
 
 #include <memory>
 #include <string>
@@ -134,8 +135,8 @@ class MGCNNet {
   int vertices() const { return sizes_[0]; }
   const std::vector<int>& sizes() const { return sizes_; }
 
-  /// Glorot-uniform weights (fan_in = K*C_in for convolutions), zero biases, alpha = 0
-  /// (softmax) or 1/C (plain), from a seeded generator.
+  /// Glorot-uniform weights (optim/init.h; fan_in = K*C_in for convolutions), zero
+  /// biases, alpha = 0 (softmax) or 1/C (plain), from `seed`.
   void init_params(uint64_t seed, T* params) const;
   /// What a buffer set is for: encode only, decode only, or training (everything).
   enum class Use { Encode, Decode, Train };
@@ -202,7 +203,8 @@ class MGCN {
   void compute_normalisation(const FrameSource& src, const std::vector<int64_t>& frames);
   mesh::MeshHierarchy hier_;
   std::shared_ptr<MGCNNet<float>> net_;
-  AVec<float> params_, adam_m_, adam_v_;
+  AVec<float> params_;
+  optim::Adam adam_;
   AVec<float> mean_;  // (N, 3)
   float scale_ = 1.f;
   bool normalised_ = false;

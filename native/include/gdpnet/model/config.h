@@ -19,7 +19,7 @@ const char* constraint_name(Constraint c);
 /// Parses "none", "huber", "hsic", "nhsic" (also "normalized_hsic"); throws InvalidArgument.
 Constraint parse_constraint(const std::string& s);
 
-/// Network architecture (SPEC section 2). Stored in every model file.
+/// Network architecture (docs/spec.md §2). Stored in every model file.
 struct ModelConfig {
   int num_vertices = 5023;          ///< N; the output has 3N values per frame
   int window = 16;                  ///< W, time steps per feature window (must be 16)
@@ -42,7 +42,7 @@ struct ModelConfig {
   void validate() const;
 };
 
-/// Training hyper-parameters (SPEC section 4).
+/// Training hyper-parameters (docs/spec.md §4).
 struct TrainConfig {
   Constraint constraint = Constraint::HSIC;
   float lambda1 = 0.1f;        ///< weight of L_c
@@ -54,10 +54,10 @@ struct TrainConfig {
   /// the training frames' mean squared displacement from their templates (the L_r of
   /// predicting the template; Trainer::data_scale()). That is Adam on L / s, a loss of
   /// order one: eps then stays far below the gradients whatever the meshes' unit or
-  /// motion size. false: eps absolute, the SPEC taken literally; with meshes in metres and
-  /// mouth-only motion (s ~ 1e-6 m^2) 1e-8 is above most gradients and damps every layer
-  /// that only the reconstruction trains (docs/evaluation.md). Checkpoints written before
-  /// this field existed resume with false.
+  /// motion size (optim::scaled_eps). false: eps absolute, docs/spec.md §4 taken
+  /// literally; with meshes in metres and mouth-only motion (s ~ 1e-6 m^2) 1e-8 is above
+  /// most gradients and damps every layer that only the reconstruction trains
+  /// (docs/evaluation.md). Checkpoints without this field resume with false.
   bool adam_eps_relative = true;
   int pairs_per_batch = 64;    ///< a batch is this many (previous, current) frame pairs
   int epochs = 50;

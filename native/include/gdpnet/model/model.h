@@ -19,9 +19,6 @@ namespace gdpnet {
 /// version are refused with a message asking for a newer gdpnet.
 constexpr int kModelFormatVersion = 1;
 
-/// Progress of a long call: done out of total (frames, steps, ...).
-using ProgressFn = std::function<void(int64_t done, int64_t total)>;
-
 /// Options of a predict call.
 struct PredictOptions {
   int threads = 0;            ///< 0 = OpenMP default (all cores)
@@ -56,6 +53,9 @@ class Model {
 
   /// Style weights (S) for identity `index`: a one-hot. Throws InvalidArgument.
   std::vector<float> style_from_index(int index) const;
+  /// The mean style (S): equal weights 1/S over the identities, the neutral style for a
+  /// face that none of the identities is.
+  std::vector<float> mean_style() const;
   /// Style weights (S) for an identity name. Throws InvalidArgument listing the names.
   std::vector<float> style_from_name(const std::string& name) const;
   /// Validates a style mix: S finite, non-negative weights with a positive sum;

@@ -1,4 +1,4 @@
-// The GDPnet network (SPEC section 2): parameter layout, forward and backward passes
+// The GDPnet network (docs/spec.md §2): parameter layout, forward and backward passes
 // and the training loss, templated on the scalar (float for use, double for gradient
 // checks).
 //
@@ -109,7 +109,7 @@ class Network {
   const ModelConfig& config() const { return cfg_; }
   const ParamLayout& layout() const { return layout_; }
 
-  /// Glorot-uniform weights, zero biases, from a seeded generator. The output layer is
+  /// Glorot-uniform weights (optim/init.h), zero biases, from `seed`. The output layer is
   /// set to zero here (the trainer fills it with the PCA basis).
   void init_params(uint64_t seed, T* params) const;
 

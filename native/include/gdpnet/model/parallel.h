@@ -1,11 +1,11 @@
-// The large products of the output layer, split over the calling thread's OpenMP team.
+// The large products of the output layer, split over the calling thread's OpenMP threads.
 //
 // Eigen is built with EIGEN_DONT_PARALLELIZE: its own parallel GEMM makes threads
 // busy-wait on each other's packed blocks, and when another process holds a core (Blender,
 // a compiler, a second test) one descheduled thread stalls the others for whole time
 // slices (we measured a training step going from 9 ms to over 800 ms). Here each thread
 // computes an independent block with a single-threaded Eigen GEMM and threads meet only
-// at the end of the region. Every split is fixed by (sizes, team size), so results are
+// at the end of the region. Every split is fixed by (sizes, thread count), so results are
 // deterministic for a given thread count.
 #pragma once
 

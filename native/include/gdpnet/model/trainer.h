@@ -1,4 +1,4 @@
-// Training GDPnet on in-memory arrays (SPEC section 4): batches of consecutive-frame
+// Training GDPnet on in-memory arrays (docs/spec.md §4): batches of consecutive-frame
 // pairs, Adam, seeded per-epoch shuffling, validation per epoch, progress and cancel
 // callbacks, atomic checkpoints, and resume that ends at the same weights as an
 // uninterrupted run (same seed and threads).
@@ -7,6 +7,7 @@
 #include "gdpnet/model/model.h"
 #include "gdpnet/model/network.h"
 #include "gdpnet/model/pca.h"
+#include "gdpnet/optim/adam.h"
 
 #include <memory>
 #include <string>
@@ -108,14 +109,14 @@ class Trainer {
   /// `source` (2P): 0 for the clean windows, k >= 1 for copy k - 1 of features_augmented.
   void gather(const TrainData& d, const std::vector<int64_t>& frames, const std::vector<uint8_t>& source,
               AVec<float>& features, AVec<float>& style, AVec<float>& residual, AVec<float>* rhat) const;
-  void adam_update();
   struct Scratch;
   Network<float> net_;
   TrainConfig tc_;
   std::vector<std::string> names_;
   FeatureNorm norm_;
   double data_scale_ = 1.0;
-  AVec<float> params_, grads_, adam_m_, adam_v_;
+  AVec<float> params_, grads_;
+  optim::Adam adam_;
   int epoch_ = 0;
   int64_t step_in_epoch_ = 0, global_step_ = 0;
   double sums_[4] = {0, 0, 0, 0};  // running sums of the current epoch's loss terms

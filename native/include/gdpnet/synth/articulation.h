@@ -1,5 +1,5 @@
 // Phoneme-to-articulation targets and coarticulated per-frame trajectories: the
-// "performance" side of the synthetic talking-head corpus (SPEC section 5). A mouth rig
+// "performance" side of the synthetic talking-head corpus (docs/spec.md §5). A mouth rig
 // (separate) turns each frame's articulation vector into vertex displacements.
 #pragma once
 
@@ -21,9 +21,6 @@ namespace gdpnet::articulation {
 ///   tuck     lower lip tucked under the upper teeth (labiodentals /f v/)
 enum Channel { kJaw, kRound, kProtrude, kSpread, kClose, kTuck, kChannels };
 using Target = std::array<float, kChannels>;
-
-/// Names of the channels, in Channel order.
-const std::array<const char*, kChannels>& channel_names();
 
 /// Target of one IPA segment (one vowel, consonant or pause symbol, length marks
 /// ignored). `known` (if given) is false for symbols the table lacks: they get the

@@ -1,5 +1,5 @@
 // Speech synthesis with exact phoneme timing, through the espeak-ng library. This is
-// the sound source of the synthetic talking-head corpus (SPEC section 5): every
+// the sound source of the synthetic talking-head corpus (docs/spec.md §5): every
 // phoneme event carries the time at which espeak-ng starts to say it, so the mouth rig
 // can be driven in sync with the audio it came from.
 #pragma once
@@ -49,8 +49,5 @@ struct Utterance {
 /// gdpnet::InvalidArgument for empty text or an unknown voice, std::runtime_error when
 /// espeak-ng cannot be initialised (message names the data path it tried).
 Utterance synthesize(const std::string& text, const Voice& voice = {});
-
-/// espeak-ng's version string.
-std::string espeak_version();
 
 }  // namespace gdpnet::speech
