@@ -45,6 +45,10 @@ py::dict demo_head() {
   d["mouth_loop"] = h.mouth_loop;
   d["lip_vertices"] = h.lip_vertices;
   d["neck_loop"] = h.neck_loop;
+  d["regions"] = copy_array(h.regions.data(), {py::ssize_t(h.regions.size())});
+  py::list names;
+  for (int r = 0; r < mesh::kNumRegions; ++r) names.append(mesh::region_name(r));
+  d["region_names"] = names;
   return d;
 }
 
@@ -123,7 +127,10 @@ void bind_synth(py::module_& m) {
   m.def("synthesize", &synthesize, py::arg("text"), py::arg("language") = "en", py::arg("variant") = "",
         py::arg("rate_wpm") = 160, py::arg("pitch") = 50, py::arg("pitch_range") = 50,
         "espeak-ng speech: {'samples', 'sample_rate', 'phonemes': [(ipa, start_s, stressed)]}.");
-  m.def("demo_head", &demo_head, "The built-in demo head (about 5,000 vertices, open mouth loop), generated in code.");
+  m.def("demo_head", &demo_head,
+        "The built-in demo head generated in code: {'vertices' (N, 3), 'faces' (M, 3), 'mouth_loop', "
+        "'lip_vertices', 'neck_loop', 'regions' (N,) uint8, 'region_names'}; region_names[regions[i]] says "
+        "what vertex i shows (skin, lips, brows, eye_white, iris, pupil).");
   m.def("articulation_track", &articulation_track, py::arg("phonemes"), py::arg("duration_s"), py::arg("fps"),
         py::arg("gains") = py::none(), py::arg("timing_offset_s") = 0.0,
         "Coarticulated articulation (F, 6): jaw, round, protrude, spread, close, tuck.");
