@@ -174,12 +174,16 @@ def _speak_arguments(sp) -> None:
     sp.add_argument("--voice", default="m1", help="espeak-ng variant (m1-m7, f1-f5, ...)")
     sp.add_argument("--rate", type=int, default=160, help="words per minute")
     sp.add_argument("--pitch", type=int, default=50, help="0-99")
+    sp.add_argument("--phonemes", metavar="FILE",
+                    help="also write the phoneme timing as JSON ({text, seconds, phonemes: [{phoneme, start}]}), "
+                         "e.g. for a phoneme contact sheet of a bake of the WAV")
 
 
 def _run_speak(args) -> int:
-    info = synth.speak(args.text, args.out, language=args.language, variant=args.voice,
-                       rate_wpm=args.rate, pitch=args.pitch)
-    print(f"{args.out}: {info['seconds']:.2f} s at {info['sample_rate']} Hz, {info['phonemes']} phonemes")
+    info = synth.speak(args.text, args.out, phonemes_path=args.phonemes, language=args.language,
+                       variant=args.voice, rate_wpm=args.rate, pitch=args.pitch)
+    print(f"{args.out}: {info['seconds']:.2f} s at {info['sample_rate']} Hz, {info['phonemes']} phonemes"
+          + (f"; timing in {args.phonemes}" if args.phonemes else ""))
     return 0
 
 

@@ -113,11 +113,20 @@ def _sentence_pool(rng, count: int, exclude: set, cover: bool = False) -> list[s
     return out
 
 
-def speak(text: str, path: str, **voice) -> dict:
+def speak(text: str, path: str, phonemes_path: Optional[str] = None, **voice) -> dict:
     """Synthesises ``text`` (espeak-ng, ``voice`` as gdpnet.synthesize takes) into a 16-bit
-    mono WAV at ``path``; returns {'seconds', 'sample_rate', 'phonemes'}."""
+    mono WAV at ``path``; with ``phonemes_path``, also writes the phoneme timing there
+    (JSON, gdpnet.phonemes.write_phonemes). Returns {'seconds', 'sample_rate', 'phonemes'}."""
     import wave
 
+    from . import phonemes
+
+    if phonemes_path is not None:
+        folder = os.path.dirname(os.path.abspath(phonemes_path))
+        if not os.path.isdir(folder):
+            raise FileNotFoundError(f"{phonemes_path}: folder {folder} does not exist")
+        if os.path.abspath(phonemes_path) == os.path.abspath(path):
+            raise ValueError(f"the phoneme file and the WAV file are the same file ({path})")
     utt = synthesize(text, **voice)
     x = np.clip(np.asarray(utt["samples"], np.float64), -1.0, 1.0)
     if x.size == 0:
@@ -127,6 +136,8 @@ def speak(text: str, path: str, **voice) -> dict:
         w.setsampwidth(2)
         w.setframerate(int(utt["sample_rate"]))
         w.writeframes((np.round(x * 32767)).astype("<i2").tobytes())
+    if phonemes_path is not None:
+        phonemes.write_phonemes(phonemes_path, utt, text=text)
     return {"seconds": x.size / utt["sample_rate"], "sample_rate": int(utt["sample_rate"]),
             "phonemes": len(utt["phonemes"])}
 
