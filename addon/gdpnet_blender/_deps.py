@@ -33,3 +33,11 @@ def gdpnet():
 def core():
     """gdpnet.bake, the bpy-free half of the bake."""
     return gdpnet().bake
+
+
+def retargeting():
+    """gdpnet.retarget, the bpy-free half of a bake onto a character's own keys."""
+    g = gdpnet()
+    import gdpnet.retarget  # noqa: F401
+
+    return g.retarget

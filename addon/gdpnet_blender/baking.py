@@ -45,7 +45,7 @@ import bpy
 import numpy as np
 
 from . import _compat
-from ._deps import core, gdpnet
+from ._deps import core, gdpnet, retargeting
 
 RECORD = "gdpnet_bake"
 OWNER = "gdpnet_owner"
@@ -115,33 +115,129 @@ class BakeInputs:
     object_name: str
     scene_name: str
     template: np.ndarray  # (N, 3) rest shape of the object
-    request: dict         # the keywords of gdpnet.bake.plan_bake, template and callbacks aside
+    request: dict         # the keywords of gdpnet.bake.plan_bake (or plan_retarget), callbacks aside
+    character: object = None  # gdpnet.retarget.Character for a retargeting bake, else None
 
     def plan(self, progress=None, cancel=None):
-        """Loads the model and the speech input, predicts and plans: a gdpnet.bake.BakePlan.
-        progress(done, total) in predicted model frames; cancel() -> True raises
-        gdpnet.Cancelled; BakeError for refused inputs."""
+        """Loads the model and the speech input, predicts and plans: a gdpnet.bake.BakePlan
+        (or a gdpnet.retarget.RetargetPlan onto the character's keys). progress(done, total)
+        in predicted model frames; cancel() -> True raises gdpnet.Cancelled; BakeError for
+        refused inputs."""
+        if self.character is not None:
+            return retargeting().plan_retarget(character=self.character, progress=progress,
+                                               cancel=cancel, **self.request)
         return core().plan_bake(template=self.template, progress=progress, cancel=cancel,
                                 **self.request)
 
 
-def read_inputs(obj, *, model, audio=None, features=None, subject=None, sentence=None,
-                style=MEAN_STYLE, mode="basis", start_frame=None, scene=None,
-                threads=0) -> BakeInputs:
+def read_inputs(obj, *, model=None, audio=None, features=None, subject=None, sentence=None,
+                style=MEAN_STYLE, mode="basis", start_frame=None, scene=None, threads=0,
+                target="auto", keys=None, strength=1.0, smoothing=1.0, symmetric=True,
+                model_head=None) -> BakeInputs:
     """The first half of prepare, on the main thread: checks the object and the mode, reads
-    the rest shape and the scene's rate (and start frame, the default ``start_frame``).
-    ``style=None`` is the default, the mean style. Raises BakeError naming the problem."""
+    the rest shape and the scene's rate (and start frame, the default ``start_frame``), and
+    for a retargeting bake the character (its faces, shape keys and lips group).
+    ``style=None`` is the default, the mean style; ``model=None`` the shipped ready model.
+    ``target`` is "topology" (the model's own vertices, ``mode`` basis or per-frame),
+    "keys" (drive the mesh's own shape keys: ``keys`` a preset name, a list or "auto"),
+    "rig" (build the mouth rig's keys on the mesh and drive them) or "auto" (topology when
+    the vertex count is the model's, else keys when the mesh has shape keys, else rig).
+    Raises BakeError naming the problem."""
     scene = scene or bpy.context.scene
     check_object(obj)
     if mode not in WRITERS:
         raise core().BakeError(f"bake mode '{mode}' is not one of {', '.join(WRITERS)}")
-    return BakeInputs(
-        object_name=obj.name, scene_name=scene.name, template=rest_shape(obj),
-        request=dict(model=model, audio=audio, features=features, subject=subject,
-                     sentence=sentence, style=MEAN_STYLE if style is None else style,
-                     scene_fps=scene_fps(scene),
-                     start_frame=scene.frame_start if start_frame is None else start_frame,
-                     mode=mode, threads=threads))
+    target = resolve_target(obj, target, model)
+    request = dict(model=model, audio=audio, features=features, subject=subject, sentence=sentence,
+                   style=MEAN_STYLE if style is None else style, scene_fps=scene_fps(scene),
+                   start_frame=scene.frame_start if start_frame is None else start_frame,
+                   threads=threads)
+    character = None
+    if target == "topology":
+        request["mode"] = mode
+    else:
+        character = read_character(obj)
+        request.update(target=target, keys=keys, strength=strength, smoothing=smoothing,
+                       symmetric=symmetric, model_head_mesh=model_head)
+    return BakeInputs(object_name=obj.name, scene_name=scene.name, template=rest_shape(obj),
+                      request=request, character=character)
+
+
+TARGETS = ("auto", "topology", "keys", "rig")
+
+
+def own_keys(obj) -> list:
+    """Names of the mesh's own shape keys: not the reference key, not a bake's."""
+    key = obj.data.shape_keys
+    if key is None:
+        return []
+    prefix = core().KEY_PREFIX
+    return [kb.name for kb in key.key_blocks if kb != key.reference_key and not kb.name.startswith(prefix)]
+
+
+def resolve_target(obj, target, model) -> str:
+    """The bake target for "auto" (see read_inputs); checks a named one."""
+    if target not in TARGETS:
+        raise core().BakeError(f"bake target '{target}' is not one of {', '.join(TARGETS)}")
+    if target != "auto":
+        return target
+    m = core().load_model(model)
+    n = len(obj.data.vertices)
+    if n == m.num_vertices:
+        return "topology"
+    try:
+        retargeting().find_lips(read_character(obj))
+    except ValueError as exc:
+        raise core().BakeError(
+            f"the mesh has {n} vertices but the model expects {m.num_vertices} (its topology), and it "
+            f"cannot be retargeted: {exc}") from None
+    return "keys" if own_keys(obj) else "rig"
+
+
+def _key_co(kb, n):
+    co = np.empty(n * 3, np.float32)
+    kb.data.foreach_get("co", co)
+    return co.reshape(-1, 3)
+
+
+def _group_weights(obj, name, n):
+    """(n,) weights of vertex group ``name`` (0 where a vertex is not in it), or None."""
+    vg = obj.vertex_groups.get(name) if name else None
+    if vg is None:
+        return None
+    w = np.zeros(n, np.float32)
+    gi = vg.index
+    for v in obj.data.vertices:
+        for g in v.groups:
+            if g.group == gi:
+                w[v.index] = g.weight
+    return w
+
+
+def read_character(obj):
+    """A gdpnet.retarget.Character of ``obj``: rest shape, triangles, the effect of each of
+    its own unmuted shape keys at 1 (relative to its relative key, times its vertex group),
+    the vertices of the ``gdpnet_lips`` group and the object's world orientation."""
+    R = retargeting()
+    me = obj.data
+    n = len(me.vertices)
+    me.calc_loop_triangles()
+    tris = np.empty(len(me.loop_triangles) * 3, np.int32)
+    me.loop_triangles.foreach_get("vertices", tris)
+    keys = {}
+    key = me.shape_keys
+    if key is not None:
+        for name in own_keys(obj):
+            kb = key.key_blocks[name]
+            if kb.mute:
+                continue
+            d = _key_co(kb, n) - _key_co(kb.relative_key, n)
+            w = _group_weights(obj, kb.vertex_group, n)
+            keys[name] = d * w[:, None] if w is not None else d
+    lips = _group_weights(obj, R.LIPS_GROUP, n)
+    return R.Character(name=obj.name, rest=rest_shape(obj), faces=tris.reshape(-1, 3), keys=keys,
+                       lips_group=None if lips is None else np.flatnonzero(lips > 0).astype(np.int32),
+                       axes=np.array(obj.matrix_world, np.float64)[:3, :3])
 
 
 def prepare(obj, *, progress=None, cancel=None, **request):
@@ -240,8 +336,13 @@ class Writer:
 
     def fcurves(self):
         """Yields chunks of keyframes, interleaved (frame, value) float32 pairs as in
-        keyframe_points' 'co': one F-curve per shape key, in the order of keys()."""
+        keyframe_points' 'co': one F-curve per shape key, in the order of keys(), then one
+        per key of driven()."""
         raise NotImplementedError
+
+    def driven(self) -> list:
+        """Names of existing shape keys (the user's) the bake drives without owning them."""
+        return []
 
 
 class BasisWriter(Writer):
@@ -297,13 +398,46 @@ class PerFrameWriter(Writer):
             yield list(co.reshape(j1 - j0, 6))
 
 
-#: The bake modes, by name: a new mode is one Writer subclass and its entry here (and its
-#: name in gdpnet.bake.MODES, which plan_bake checks). The panel's Mode menu lists them.
+class RetargetWriter(Writer):
+    """A retargeting bake (gdpnet.retarget.RetargetPlan): the keys the plan creates (the
+    mouth rig's channel keys for the rig target, none for the keys target) and one F-curve
+    per driven key, the character's own keys included, holding its weight at every frame."""
+    mode = "retarget"
+    label = "Retarget"
+    description = "weights of the character's own shape keys (or of a mouth rig built on it)"
+
+    def num_keys(self):
+        return len(self.plan.keys)
+
+    def keys(self):
+        p = self.plan
+        yield [(name, (p.template + d).astype(np.float32)) for name, d in p.create.items()]
+
+    def driven(self):
+        """The existing keys the bake drives (F-curves after those of the created keys)."""
+        return [k for k in self.plan.keys if k not in self.plan.create]
+
+    def _order(self):
+        return list(self.plan.create) + self.driven()
+
+    def fcurves(self):
+        p = self.plan
+        frames = p.frames()
+        col = {k: i for i, k in enumerate(p.keys)}
+        keyframe_co = core().keyframe_co
+        yield [keyframe_co(frames, p.weights[:, col[k]]) for k in self._order()]
+
+
+#: The bake modes of the topology target, by name: a new mode is one Writer subclass and its
+#: entry here (and its name in gdpnet.bake.MODES, which plan_bake checks). The panel's Mode
+#: menu lists them. Retargeting bakes (plan.mode "retarget") use RetargetWriter.
 WRITERS = {w.mode: w for w in (BasisWriter, PerFrameWriter)}
 
 
 def writer_for(plan) -> Writer:
     """The writer of ``plan``'s mode (BakeError for a mode with none)."""
+    if plan.mode == RetargetWriter.mode:
+        return RetargetWriter(plan)
     cls = WRITERS.get(plan.mode)
     if cls is None:
         raise core().BakeError(f"bake mode '{plan.mode}' is not one of {', '.join(WRITERS)}")
@@ -416,6 +550,10 @@ def _remove(obj, rec, keep_record=False):
         kb = key.key_blocks.get(name)
         if kb is not None and name.startswith(prefix) and kb != key.reference_key:
             obj.shape_key_remove(kb)
+    for name, value in (rec.get("values") or {}).items():  # the user's keys: values as before
+        kb = key.key_blocks.get(name)
+        if kb is not None:
+            kb.value = value
     if not keep_record and RECORD in key.keys():
         del key[RECORD]
     return channel
@@ -442,6 +580,21 @@ def _sound_strip(scene, plan, old, undo, owner, pack_audio, warnings):
     if pack_audio:
         sound.sound.pack()
     return sound
+
+
+def _overridden(key, ours, driven):
+    """Warnings for driven keys that the user's active action animates: the active action
+    plays above the bake's NLA track, so it decides those keys' values."""
+    ad = key.animation_data
+    act = ad.action if ad is not None else None
+    if act is None or act == ours or not driven:
+        return []
+    paths = {fc.data_path for fc in _compat.assigned_fcurves(ad)}
+    hit = [k for k in driven if _path(k) in paths]
+    if not hit:
+        return []
+    return [f"the active action '{act.name}' animates {', '.join(hit)}: it plays above the bake's "
+            f"NLA track, so those keys follow it, not the bake"]
 
 
 def apply(obj, plan, *, scene=None, add_sound=True, fit_range=False, pack_audio=False,
@@ -484,6 +637,14 @@ def apply(obj, plan, *, scene=None, add_sound=True, fit_range=False, pack_audio=
         for chunk in writer.keys():
             made += [(name, _add_key(obj, key.reference_key, name, co, undo)) for name, co in chunk]
             step(len(chunk))
+        driven = writer.driven()
+        missing = [k for k in driven if key.key_blocks.get(k) is None]
+        if missing:
+            raise core().BakeError(f"'{obj.name}' has no shape key {', '.join(missing)} any more")
+        # the user's values of the keys the bake drives, restored by Clear (a re-bake keeps
+        # the values from before the first bake)
+        before = dict((old or {}).get("values") or {})
+        values = {k: before.get(k, float(key.key_blocks[k].value)) for k in driven}
 
         # on layered Actions (4.4+) through a slot for the Key datablock
         action, slot = _compat.new_action(f"{prefix}{obj.name}", "KEY", key.name)
@@ -491,13 +652,14 @@ def apply(obj, plan, *, scene=None, add_sound=True, fit_range=False, pack_audio=
         action[OWNER] = obj.name
         curves = _compat.fcurve_owner(action, slot)
         written = 0
+        curve_keys = [given for _, given in made] + driven
         for chunk in writer.fcurves():
             for co in chunk:
-                _fcurve(curves, made[written][1], co)
+                _fcurve(curves, curve_keys[written], co)
                 written += 1
             step(len(chunk))
-        if written != len(made):
-            raise RuntimeError(f"{type(writer).__name__} wrote {written} F-curves for {len(made)} shape keys")
+        if written != len(curve_keys):
+            raise RuntimeError(f"{type(writer).__name__} wrote {written} F-curves for {len(curve_keys)} shape keys")
 
         ad = key.animation_data or key.animation_data_create()
         track = ad.nla_tracks.new()
@@ -523,6 +685,8 @@ def apply(obj, plan, *, scene=None, add_sound=True, fit_range=False, pack_audio=
     for fc, name in zip(curves.fcurves, final):
         if fc.data_path != _path(name):
             fc.data_path = _path(name)
+    for name, value in values.items():  # the previous bake's removal restored them: keep theirs
+        key.key_blocks[name].value = value
     action.name = f"{prefix}{obj.name}"
     track.name = TRACK
     strip.name = TRACK
@@ -536,7 +700,10 @@ def apply(obj, plan, *, scene=None, add_sound=True, fit_range=False, pack_audio=
                             f"{plan.start_frame}, where the bake starts")
         scene.frame_start = max(plan.start_frame, 0)
         scene.frame_end = max(plan.end_frame, 0)
-    rec = dict(plan.summary(), object=obj.name, keys=final, action=action.name, track=track.name,
+    for w in _overridden(key, action, driven):
+        warnings.append(w)
+    rec = dict(plan.summary(), object=obj.name, keys=final, driven=driven, values=values,
+               action=action.name, track=track.name,
                strip={"scene": scene.name, "name": sound.name} if sound is not None else None,
                basis_created=bool(undo.basis or (old or {}).get("basis_created")),
                warnings=warnings)
@@ -545,13 +712,17 @@ def apply(obj, plan, *, scene=None, add_sound=True, fit_range=False, pack_audio=
     return rec
 
 
-def bake(obj, model, *, scene=None, add_sound=True, fit_range=False, pack_audio=False,
+def bake(obj, model=None, *, scene=None, add_sound=True, fit_range=False, pack_audio=False,
          progress=None, cancel=None, **request) -> dict:
     """Bakes the animation predicted for ``audio`` (or ``features``) onto the mesh object
     ``obj``: prepare, then apply; one call does what the panel's Bake button does. Returns
     the bake's record.
 
-    model        path of a model file (or a loaded gdpnet.Model)
+    model        path of a model file (or a loaded gdpnet.Model); None: the shipped ready model
+    target       "auto" (default), "topology", "keys" or "rig" (see read_inputs)
+    keys         for the keys target: "auto", a preset (arkit, visemes, preston-blair) or key
+                 names (a list or "name,name"); strength (0..3), smoothing (0..10) and
+                 symmetric (left/right keys share a weight) shape the fit (docs/retarget.md)
     audio        WAV/FLAC/OGG file (native-feature models); or features: .npy windows or
                  VOCA's DeepSpeech .pkl (subject/sentence choose a clip in a .pkl)
     style        identity name or index, "mean" (equal weights; the default),

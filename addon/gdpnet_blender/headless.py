@@ -57,7 +57,8 @@ def build_parser():
                    help="open this .blend first and bake into it (with --object: onto its object); "
                         "the way to start from a scene where the bpy module has no 'blender FILE' "
                         "command line (default: the .blend Blender opened, else an empty scene)")
-    p.add_argument("--model", required=True, help="model file (.safetensors)")
+    p.add_argument("--model", help="model file (.safetensors; default: the shipped ready model, "
+                                   "trained on the demo head)")
     src = p.add_argument_group("input clips (one or more)")
     src.add_argument("--audio", nargs="+", action="extend", default=[], metavar="FILE",
                      help="audio files (WAV, FLAC, OGG)")
@@ -68,7 +69,8 @@ def build_parser():
     src.add_argument("--subject", help="subject in a .pkl feature file")
     src.add_argument("--sentence", help="sentence in a .pkl feature file")
     tgt = p.add_mutually_exclusive_group(required=True)
-    tgt.add_argument("--mesh", help="template mesh (PLY/OBJ) in the model's topology; imported as a new object")
+    tgt.add_argument("--mesh", help="mesh (PLY/OBJ) imported as a new object: in the model's topology, or any "
+                                    "head with a mouth (see --retarget)")
     tgt.add_argument("--object", help="mesh object of the opened .blend to bake onto")
     tgt.add_argument("--demo-head", action="store_true", help="the built-in demo head")
     p.add_argument("--up", choices=("y", "z"), default="y",
@@ -76,7 +78,23 @@ def build_parser():
                         "by the object's rotation; the vertex data keeps the model's coordinates)")
     p.add_argument("--out", required=True,
                    help="output .blend (one clip) or output folder (several clips: <clip>.blend each)")
-    p.add_argument("--mode", choices=list(baking.WRITERS), default="basis", help="bake mode (default: basis)")
+    p.add_argument("--retarget", choices=baking.TARGETS, default="auto",
+                   help="what the bake drives: topology (the model's vertices: the mesh has its topology), "
+                        "keys (the mesh's own shape keys), rig (a mouth rig built on the mesh), auto "
+                        "(topology when the vertex count is the model's, else keys when the mesh has "
+                        "shape keys, else rig; the default)")
+    p.add_argument("--keys", metavar="PRESET_OR_LIST",
+                   help="keys target: a preset (arkit, visemes, preston-blair), 'auto' (the preset that "
+                        "matches; the default) or key names 'jawOpen,mouthClose,...'")
+    p.add_argument("--strength", type=float, default=1.0, help="retargeting: scale of the mouth motion (0..3)")
+    p.add_argument("--smoothing", type=float, default=1.0,
+                   help="retargeting: temporal smoothing, relative to the default (0: none; up to 10)")
+    p.add_argument("--asymmetric", action="store_true",
+                   help="retargeting: fit left and right keys separately (default: a pair shares a weight)")
+    p.add_argument("--model-head", metavar="MESH",
+                   help="retargeting with a model of another head than the demo head: its template mesh")
+    p.add_argument("--mode", choices=list(baking.WRITERS), default="basis",
+                   help="bake mode of the topology target (default: basis)")
     p.add_argument("--style", default=baking.MEAN_STYLE,
                    help="identity name or index, 'mean' (equal weights over the model's identities), or a "
                         "mix 'name=w,name=w' (default: mean)")
@@ -93,6 +111,9 @@ def build_parser():
     p.add_argument("--preview-focus", choices=("head", "mouth"), default="head",
                    help="frame the whole mesh, or a close-up of the vertices that move most")
     p.add_argument("--preview-yaw", type=float, default=30.0, help="camera angle around the head (degrees)")
+    p.add_argument("--preview-phonemes", metavar="JSON",
+                   help="the clip's phoneme timing (gdpnet speak --phonemes): the preview shows frames at "
+                        "open vowels, /m b p/, /f v/ and rounded vowels, labelled, framed on the mouth")
     p.add_argument("--engine", choices=("workbench", "cycles"), default="workbench", help="preview renderer")
     p.add_argument("--alembic", metavar="ABC",
                    help="also export Alembic (a file, or a folder in a batch); skipped with a warning "
@@ -181,7 +202,24 @@ def _alembic(obj, scene, rec, path, warn):
                               end=rec["start_frame"] + rec["frames"] - 1, selected=True)
 
 
+def _phoneme_preview(obj, scene, rec, path, args):
+    from gdpnet import phonemes
+
+    try:
+        utt = phonemes.read_phonemes(args.preview_phonemes)
+    except (OSError, ValueError) as exc:
+        raise core().BakeError(f"--preview-phonemes {args.preview_phonemes}: {exc}") from None
+    cells = phonemes.pick_frames(utt["phonemes"], rec["scene_fps"], start_frame=rec["start_frame"],
+                                 duration_s=utt.get("seconds"))
+    if not cells:
+        raise core().BakeError(f"--preview-phonemes {args.preview_phonemes}: no phoneme to show")
+    preview.phoneme_sheet(scene, [obj], cells, path, size=args.preview_size, engine=args.engine,
+                          yaw_deg=args.preview_yaw)
+
+
 def _preview(obj, scene, rec, path, args):
+    if args.preview_phonemes:
+        return _phoneme_preview(obj, scene, rec, path, args)
     first, n = rec["start_frame"], rec["frames"]
     k = max(1, min(args.preview_frames, n))
     frames = [first + (n - 1) // 2] if k == 1 else \
@@ -247,7 +285,7 @@ def run(args, log, warn):
         raise B.BakeError(f"--out {args.out}: folder {os.path.dirname(out)} does not exist")
     if args.preview_frames < 1 or not 16 <= args.preview_size <= 4096:
         raise B.BakeError("--preview-frames must be >= 1 and --preview-size in 16 .. 4096")
-    B.load_model(args.model)  # refuse a bad model before touching the scene
+    B.load_model(args.model)  # refuse a bad model (or a missing ready model) before touching the scene
     if args.scene:
         open_scene(args.scene)
     if not bpy.data.filepath and not args.object:
@@ -276,6 +314,9 @@ def run(args, log, warn):
             rec = baking.bake(obj, args.model, audio=path if kind == "audio" else None,
                               features=path if kind == "features" else None, subject=args.subject,
                               sentence=args.sentence, style=args.style, mode=args.mode,
+                              target=args.retarget, keys=args.keys, strength=args.strength,
+                              smoothing=args.smoothing, symmetric=not args.asymmetric,
+                              model_head=args.model_head,
                               start_frame=args.start_frame, scene=scene, add_sound=not args.no_sound,
                               fit_range=not args.keep_range, pack_audio=args.pack_audio,
                               threads=args.threads, progress=progress)
@@ -301,7 +342,8 @@ def run(args, log, warn):
                 os.makedirs(args.preview, exist_ok=True)
             png = os.path.join(args.preview, stem + ".png") if batch else args.preview
             _preview(obj, scene, rec, png, args)
-        log(f"{blend}: {rec['frames']} frames ({rec['mode']}, {rec['scene_fps']:g} fps) from frame "
+        what = rec["mode"] if rec["mode"] != "retarget" else f"{rec['target']}: {len(rec['driven'] or rec['keys'])} keys"
+        log(f"{blend}: {rec['frames']} frames ({what}, {rec['scene_fps']:g} fps) from frame "
             f"{rec['start_frame']} on '{obj.name}' in {time.perf_counter() - t0:.2f} s"
             + (f"; preview {png}" if png else ""))
     if failed:

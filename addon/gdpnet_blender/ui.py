@@ -8,7 +8,7 @@ from bpy.props import (BoolProperty, CollectionProperty, EnumProperty, FloatProp
                        PointerProperty, StringProperty)
 
 from . import baking
-from ._deps import core, gdpnet
+from ._deps import core, gdpnet, retargeting
 
 MIX = "__MIX__"
 NONE = "__NONE__"
@@ -27,11 +27,24 @@ def _abspath(path):
     return os.path.normpath(bpy.path.abspath(path)) if path else ""
 
 
+def _model_path(path):
+    """The model file the panel uses: the chosen one, or the shipped ready model ('' when
+    it is missing)."""
+    if path:
+        return _abspath(path)
+    try:
+        return gdpnet().ready_model_path()
+    except (ImportError, ValueError, OSError):
+        return ""
+
+
 def model_info(path):
-    """{'names', 'vertices', 'fps', 'feature_type'} of a model file, or {'error': message}."""
-    path = _abspath(path)
+    """{'names', 'vertices', 'fps', 'feature_type'} of a model file (empty: the ready model),
+    or {'error': message}."""
+    ready = not path
+    path = _model_path(path)
     if not path:
-        return {"error": "choose a model file"}
+        return {"error": "choose a model file (the ready model is not built)" if ready else "choose a model file"}
     try:
         st = os.stat(path)
         stamp = (st.st_size, st.st_mtime_ns)
@@ -43,7 +56,7 @@ def model_info(path):
     try:
         m = core().load_model(path)
         info = {"names": list(m.identity_names), "vertices": m.num_vertices, "fps": m.fps,
-                "feature_type": m.feature_type, "coeffs": m.config.num_coeffs}
+                "feature_type": m.feature_type, "coeffs": m.config.num_coeffs, "ready": ready}
     except (ImportError, ValueError) as exc:  # BakeError is a ValueError
         info = {"error": str(exc)}
     _info_cache[path] = (stamp, info)
@@ -83,6 +96,26 @@ MODE_ITEMS = [(_mode_id(m), w.label, w.description) for m, w in baking.WRITERS.i
 MODES = {_mode_id(m): m for m in baking.WRITERS}
 
 
+TARGET_ITEMS = (
+    ("AUTO", "Auto", "the model's topology when the vertex count matches, else the mesh's own shape keys, "
+                     "else a mouth rig built on the mesh"),
+    ("TOPOLOGY", "Model Topology", "the mesh has the model's topology: bake its vertices"),
+    ("KEYS", "Own Shape Keys", "drive the mesh's own shape keys (ARKit, visemes, ...)"),
+    ("RIG", "Build Mouth Rig", "build the mouth rig's six keys (jaw, round, protrude, spread, close, tuck) "
+                               "on the mesh and drive them"))
+PRESET_ITEMS = (
+    ("AUTO", "Auto", "the preset whose names the mesh's keys match"),
+    ("ARKIT", "ARKit", "ARKit's 52 blendshape names (jawOpen, mouthClose, mouthFunnel, ...)"),
+    ("VISEMES", "Visemes", "the 15 common visemes: sil PP FF TH DD kk CH SS nn RR aa E ih oh ou"),
+    ("PRESTON_BLAIR", "Preston Blair", "AI E O U etc FV L MBP WQ rest"),
+    ("TICKED", "Ticked Keys", "the keys ticked in the list below"))
+
+
+class GDPNET_PG_key_tick(bpy.types.PropertyGroup):
+    name: StringProperty(name="Key")
+    use: BoolProperty(name="Use", default=True, description="drive this shape key")
+
+
 class GDPNET_PG_style_weight(bpy.types.PropertyGroup):
     name: StringProperty(name="Identity")
     weight: FloatProperty(name="Weight", min=0.0, soft_max=1.0, default=0.0)
@@ -104,7 +137,18 @@ class GDPNET_PG_settings(bpy.types.PropertyGroup):
                         description="speaking style: Mean (equal weights), one of the model's identities "
                                     "or a Mix (default: mean)")
     style_weights: CollectionProperty(type=GDPNET_PG_style_weight)
+    target: EnumProperty(name="Target", items=TARGET_ITEMS, default="AUTO",
+                         description="what the bake drives (docs/retarget.md)")
     mode: EnumProperty(name="Mode", items=MODE_ITEMS, default=_mode_id("basis"))
+    key_preset: EnumProperty(name="Keys", items=PRESET_ITEMS, default="AUTO",
+                             description="which of the mesh's shape keys the bake drives")
+    key_ticks: CollectionProperty(type=GDPNET_PG_key_tick)
+    strength: FloatProperty(name="Strength", default=1.0, min=0.0, max=3.0,
+                            description="scale of the mouth motion (1: as predicted)")
+    smoothing: FloatProperty(name="Smoothing", default=1.0, min=0.0, max=10.0,
+                             description="temporal smoothing of the key weights, relative to the default")
+    symmetric: BoolProperty(name="Symmetric", default=True,
+                            description="left and right keys of a pair (_L/_R, Left/Right) share one weight")
     start_frame: IntProperty(name="Start Frame", default=1, description="frame where the audio starts")
     add_sound: BoolProperty(name="Add Sound Strip", default=True,
                             description="place the audio in the sequencer at the start frame")
@@ -115,7 +159,7 @@ class GDPNET_PG_settings(bpy.types.PropertyGroup):
 def bake_options(settings) -> dict:
     """The keyword arguments of baking.bake for the panel's settings."""
     if settings.style == MIX:
-        style = {w.name: w.weight for w in settings.style_weights}
+        style = {w.name: w.weight for w in settings.style_weights} or baking.MEAN_STYLE
     elif settings.style in (MEAN, NONE):
         style = baking.MEAN_STYLE
     else:
@@ -125,9 +169,14 @@ def bake_options(settings) -> dict:
         audio = _abspath(settings.audio_path)
     else:
         features = _abspath(settings.features_path)
-    return dict(model=_abspath(settings.model_path), audio=audio, features=features,
+    if settings.key_preset == "TICKED":
+        keys = [t.name for t in settings.key_ticks if t.use]
+    else:
+        keys = settings.key_preset.lower().replace("_", "-")
+    return dict(model=_abspath(settings.model_path) or None, audio=audio, features=features,
                 subject=settings.subject or None, sentence=settings.sentence or None, style=style,
-                mode=MODES[settings.mode],
+                mode=MODES[settings.mode], target=settings.target.lower(), keys=keys,
+                strength=settings.strength, smoothing=settings.smoothing, symmetric=settings.symmetric,
                 start_frame=settings.start_frame)
 
 
@@ -238,6 +287,34 @@ class GDPNET_OT_bake(bpy.types.Operator):
         return {"FINISHED"}
 
 
+class GDPNET_OT_list_keys(bpy.types.Operator):
+    """List the active mesh's own shape keys to tick the ones the bake drives"""
+    bl_idname = "gdpnet.list_keys"
+    bl_label = "List Shape Keys"
+    bl_options = {"REGISTER", "UNDO"}
+
+    @classmethod
+    def poll(cls, context):
+        obj = context.active_object
+        return obj is not None and obj.type == "MESH"
+
+    def execute(self, context):
+        s = context.scene.gdpnet
+        names = baking.own_keys(context.active_object)
+        try:
+            chosen = set(retargeting().match_keys(names, None)[0])
+        except (ImportError, ValueError):
+            chosen = set(names)
+        old = {t.name: t.use for t in s.key_ticks}
+        s.key_ticks.clear()
+        for n in names:
+            t = s.key_ticks.add()
+            t.name = n
+            t.use = old.get(n, n in chosen)
+        s.key_preset = "TICKED"
+        return {"FINISHED"}
+
+
 class GDPNET_OT_clear(bpy.types.Operator):
     """Remove the GDPnet bake (its shape keys, action and sound strip) from the active mesh"""
     bl_idname = "gdpnet.clear"
@@ -277,9 +354,12 @@ class GDPNET_PT_panel(bpy.types.Panel):
             layout.label(text=info["error"], icon="ERROR")
         else:
             box = layout.box()
+            if info.get("ready"):
+                box.label(text="Ready model (trained on the demo head)", icon="CHECKMARK")
             box.label(text=f"{info['vertices']} vertices, {info['fps']:g} fps, {info['feature_type']}")
-            if obj is not None and obj.type == "MESH" and len(obj.data.vertices) != info["vertices"]:
-                box.label(text="the mesh's vertex count does not match", icon="ERROR")
+            if obj is not None and obj.type == "MESH" and len(obj.data.vertices) != info["vertices"] \
+                    and s.target == "TOPOLOGY":
+                box.label(text="the mesh's vertex count does not match: choose another target", icon="ERROR")
         layout.prop(s, "source", expand=True)
         if s.source == "AUDIO":
             layout.prop(s, "audio_path")
@@ -294,7 +374,22 @@ class GDPNET_PT_panel(bpy.types.Panel):
             col = layout.column(align=True)
             for w in s.style_weights:
                 col.prop(w, "weight", text=w.name, slider=True)
-        layout.prop(s, "mode")
+        layout.prop(s, "target")
+        if s.target in ("TOPOLOGY", "AUTO"):
+            layout.prop(s, "mode")
+        if s.target in ("KEYS", "AUTO"):
+            row = layout.row(align=True)
+            row.prop(s, "key_preset")
+            row.operator(GDPNET_OT_list_keys.bl_idname, text="", icon="FILE_REFRESH")
+            if s.key_preset == "TICKED":
+                col = layout.column(align=True)
+                for t in s.key_ticks:
+                    col.prop(t, "use", text=t.name)
+        if s.target != "TOPOLOGY":
+            col = layout.column(align=True)
+            col.prop(s, "strength", slider=True)
+            col.prop(s, "smoothing")
+            col.prop(s, "symmetric")
         layout.prop(s, "start_frame")
         row = layout.row()
         row.prop(s, "add_sound")
@@ -309,7 +404,8 @@ class GDPNET_PT_panel(bpy.types.Panel):
                          icon="CHECKMARK")
 
 
-classes = (GDPNET_PG_style_weight, GDPNET_PG_settings, GDPNET_OT_bake, GDPNET_OT_clear, GDPNET_PT_panel)
+classes = (GDPNET_PG_key_tick, GDPNET_PG_style_weight, GDPNET_PG_settings, GDPNET_OT_bake,
+           GDPNET_OT_list_keys, GDPNET_OT_clear, GDPNET_PT_panel)
 
 
 def register():
