@@ -55,11 +55,12 @@ except ImportError as exc:  # pragma: no cover - only without a build
     ) from exc
 
 from .training import TrainSpec, make_configs, run_training, train  # noqa: E402,F401
+from .ready import ready_model_path  # noqa: E402,F401
 
 __all__ = [
     "MODEL_FORMAT_VERSION", "MGCN", "MGCNConfig", "MeshHierarchy", "MouthRig", "articulation_track", "NATIVE_FEATURE_TYPE", "add_impulses", "add_white_noise",
     "audio_features", "boundary_loops", "find_mouth_loop", "coloured_noise", "decode_audio", "demo_head", "mix_noise", "resample", "samples_features",
     "synthesize", "Cancelled", "Constraint", "FormatError", "Model", "ModelConfig",
     "TrainConfig", "TrainSpec", "Trainer", "__version__", "apply_variant", "make_configs", "max_threads",
-    "parse_constraint", "pca", "read_mesh", "run_training", "train", "write_mesh", "write_obj_sequence",
+    "parse_constraint", "pca", "read_mesh", "ready_model_path", "run_training", "train", "write_mesh", "write_obj_sequence",
 ]

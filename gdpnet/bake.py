@@ -33,11 +33,11 @@ from typing import Callable, Optional, Sequence, Union
 import numpy as np
 
 from ._native import Cancelled, FormatError, Model
-from . import deepspeech, frontends
+from . import deepspeech, frontends, ready
 
 __all__ = [
     "AUDIO_EXTENSIONS", "FEATURE_EXTENSIONS", "MODES", "KEY_PREFIX", "BakeError", "BakePlan",
-    "FeatureInput", "load_model", "load_features", "check_template", "resolve_style",
+    "FeatureInput", "default_model_path", "load_model", "load_features", "check_template", "resolve_style",
     "scene_frame_count", "resample", "plan_bake", "keyframe_co", "parse_fps", "BLENDER_FRAME_LIMIT",
     "MEAN_STYLE", "mean_style",
 ]
@@ -74,8 +74,20 @@ def _existing_file(path, what: str) -> str:
     return path
 
 
+def default_model_path() -> str:
+    """The shipped ready model (gdpnet.ready_model_path); BakeError naming the command that
+    builds it when this copy of the package has none."""
+    try:
+        return ready.ready_model_path()
+    except ready.ReadyModelMissing as exc:
+        raise BakeError(f"no model file given, and {exc}") from None
+
+
 def load_model(path) -> Model:
-    """Loads a model file; a missing or damaged file raises BakeError naming it."""
+    """Loads a model file; None loads the shipped ready model (gdpnet.ready_model_path).
+    A missing or damaged file raises BakeError naming it."""
+    if path is None:
+        path = default_model_path()
     path = _existing_file(path, "model file")
     try:
         return Model.load(path)
@@ -390,7 +402,8 @@ def plan_bake(model, template, *, audio=None, features=None, subject: Optional[s
               progress: Progress = None, cancel: Cancel = None) -> BakePlan:
     """Validates every input, then predicts and resamples; nothing is written anywhere.
 
-    model     a Model or the path of a model file
+    model     a Model, the path of a model file, or None: the shipped ready model
+              (gdpnet.ready_model_path)
     template  (N, 3) rest shape of the mesh (its vertex order must be the model's)
     style     as resolve_style takes it; None: the mean style (equal weights)
     progress  progress(done, total) in predicted model frames; cancel() -> True stops with
@@ -404,8 +417,10 @@ def plan_bake(model, template, *, audio=None, features=None, subject: Optional[s
         raise BakeError(f"start frame {start_frame!r} must be a whole number within "
                         f"+-{BLENDER_FRAME_LIMIT}")
     model_path = ""
+    if model is None:
+        model = default_model_path()
     if not isinstance(model, Model):
-        model_path = os.fspath(model) if model is not None else ""
+        model_path = os.fspath(model)
         model = load_model(model)
     tmpl = check_template(model, template)
     weights = resolve_style(model, style)

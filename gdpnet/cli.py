@@ -127,7 +127,8 @@ def _run_synth(args) -> int:
 
 
 def _predict_arguments(pr) -> None:
-    pr.add_argument("--model", required=True, help="model file (.safetensors)")
+    pr.add_argument("--model", help="model file (.safetensors; default: the shipped ready model, "
+                                    "gdpnet/models/ready.safetensors, docs/ready-model.md)")
     src = pr.add_mutually_exclusive_group(required=True)
     src.add_argument("--audio", help="audio file (WAV, FLAC, OGG)")
     src.add_argument("--features", help="feature windows (.npy) or VOCA processed_audio_deepspeech.pkl")
@@ -145,7 +146,7 @@ def _run_predict(args) -> int:
     """Vertices (F, N, 3) of a clip at --fps (default: the model's rate), as in a bake."""
     import numpy as np
 
-    model = bake.load_model(args.model)
+    model = bake.load_model(args.model)  # None: the ready model
     try:
         template, _ = read_mesh(args.template)
     except ValueError as exc:

@@ -64,10 +64,21 @@ if [ "$dev" = 1 ]; then
     die "expected one gdpnet/_native*.so, found ${#so[@]}: build the developer module first (bash scripts/build.sh)"
   echo "$me: WARNING: --dev packs the developer module ($(basename "${so[0]}")): it is compiled for this" \
        "machine's CPU and linked to this system's libraries, so these zips run on this machine only" >&2
-  # The package as it is in the working tree: its Python files, stubs and the built module.
+  # The package as it is in the working tree: its Python files, stubs, the built module and
+  # the git-tracked files of gdpnet/models/ (the ready model, docs/ready-model.md).
   mkdir -p "$stage/site/gdpnet" "$stage/wheel"
   cp gdpnet/*.py gdpnet/*.pyi "${so[@]}" "$stage/site/gdpnet/"
   [ -f gdpnet/_native.requires ] && cp gdpnet/_native.requires "$stage/site/gdpnet/"
+  models=()
+  while IFS= read -r -d '' f; do [ "$(dirname "$f")" = gdpnet/models ] && [ -f "$f" ] && models+=("$f"); done \
+    < <(git ls-files -z -- gdpnet/models 2>/dev/null)
+  if [ ${#models[@]} -gt 0 ]; then
+    mkdir -p "$stage/site/gdpnet/models"
+    cp "${models[@]}" "$stage/site/gdpnet/models/"
+  else
+    echo "$me: WARNING: git tracks no gdpnet/models/ready.safetensors: the add-on has no ready model" \
+         "(bash scripts/ready_model.sh builds it)" >&2
+  fi
   site="$stage/site"
   wheel="$(/usr/bin/python3 - "$site" "$stage/wheel" "$version" "$(basename "${so[0]}")" <<'PY'
 # A wheel of the unpacked package: dist-info with METADATA, WHEEL and a RECORD of sha256s.
@@ -129,11 +140,15 @@ with zipfile.ZipFile(wheel) as z:
                 hashlib.sha256(z.read(n)).digest():
             sys.exit(f"build_addon.sh: {n} differs between {os.path.basename(wheel)} and {site}: "
                      "rebuild both with 'bash scripts/build_portable.sh'")
-    stale = [n for n in names if n.endswith(".py") and os.path.isfile(os.path.join(src, n[7:]))
+    stale = [n for n in names if (n.endswith(".py") or n.startswith("gdpnet/models/"))
+             and os.path.isfile(os.path.join(src, n[7:]))
              and open(os.path.join(src, n[7:]), "rb").read() != z.read(n)]
     missing = sorted(f for f in os.listdir(src) if f.endswith(".py") and f"gdpnet/{f}" not in names)
+    models = os.path.join(src, "models")
+    missing += sorted(f"models/{f}" for f in (os.listdir(models) if os.path.isdir(models) else [])
+                      if f.startswith("ready.") and f"gdpnet/models/{f}" not in names)
 if stale or missing:
-    print(f"build_addon.sh: WARNING: the portable build's Python sources differ from the checkout's "
+    print(f"build_addon.sh: WARNING: the portable build's Python sources or ready model differ from the checkout's "
           f"(changed: {', '.join(os.path.basename(n) for n in stale) or 'none'}; not in the wheel: "
           f"{', '.join(missing) or 'none'}): rebuild it with 'bash scripts/build_portable.sh'", file=sys.stderr)
 PY

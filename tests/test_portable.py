@@ -1,13 +1,14 @@
 """The portable module (scripts/build_portable.sh) where none of the build's libraries exist.
 
-* the wheel's contents: the package, the module under the developer build's name, the one
-  bundled library (libsndfile) and the licence texts;
+* the wheel's contents: the package, the ready model git tracks (gdpnet/models/), the module
+  under the developer build's name, the one bundled library (libsndfile) and the licence texts;
 * its binaries: glibc 2.28 floor, no AVX-512 instruction, only PyInit__native exported
   (scripts/portable/check_module.py);
 * a chroot holding only glibc's libraries, a CPython 3.11 (the interpreter, its standard
   library and those of its extension modules that need nothing but glibc), NumPy from its
   manylinux wheel and the gdpnet wheel: scripts/portable/smoke.py imports gdpnet there,
-  decodes WAV/FLAC/OGG/MP3, computes features, trains, saves, loads and predicts, reads a
+  decodes WAV/FLAC/OGG/MP3, computes features, trains, saves, loads and predicts, bakes with
+  the shipped ready model where the wheel holds one, reads a
   PLY, decimates a mesh, and checks /proc/self/maps for any file from outside that set.
   Where the developer build is importable, its decoding, features and a model's prediction
   are the reference the portable module must match.
@@ -33,6 +34,7 @@ VERSION = open(os.path.join(ROOT, "VERSION")).read().split()[0]
 WHEEL_DIR = os.path.join(ROOT, "build", "portable", "wheel")
 WHEEL = os.path.join(WHEEL_DIR, f"gdpnet-{VERSION}-cp311-cp311-manylinux_2_28_x86_64.whl")
 MODULE = "gdpnet/_native.cpython-311-x86_64-linux-gnu.so"
+READY_MODEL = os.path.join(ROOT, "gdpnet", "models", "ready.safetensors")
 CACHE = os.environ.get("GDPNET_PORTABLE_CACHE", os.path.expanduser("~/.cache/gdpnet/portable"))
 # NumPy for the chroot: its manylinux wheel, pinned here (scripts/build_portable.sh fetches it).
 NUMPY_REQUIREMENT = os.path.join(ROOT, "scripts", "portable", "requirements-test.txt")
@@ -99,6 +101,15 @@ def test_wheel_contents(wheel):
     tracked = [p for p in tracked if os.path.dirname(p) == "gdpnet"]
     missing = sorted(set(tracked) - set(names))
     assert not missing, f"tracked package files missing from the wheel: {missing}"
+    # The shipped ready model and its provenance (docs/ready-model.md), as git tracks them.
+    models = [p for p in subprocess.run(["git", "-C", ROOT, "ls-files", "--", "gdpnet/models"], check=True,
+                                        capture_output=True, text=True).stdout.split()
+              if os.path.dirname(p) == "gdpnet/models"]
+    missing = sorted(set(models) - set(names))
+    assert not missing, f"tracked model files missing from the wheel: {missing}"
+    for p in models:
+        assert zipfile.ZipFile(wheel).read(p) == open(os.path.join(ROOT, p), "rb").read(), \
+            f"{p} in the wheel differs from the checkout's: run bash scripts/build_portable.sh again"
     for component in LICENCES:
         assert any(n.startswith(f"gdpnet/licenses/{component}/") for n in names), f"no licence text for {component}"
     requires = zipfile.ZipFile(wheel).read("gdpnet/_native.requires").decode().split()
@@ -259,6 +270,12 @@ def _reference(data_dir):
     ref["model_features"] = feats[:50]
     ref["model_template"] = template[0]
     ref["predicted"] = model.predict(feats[:50], template[0], style=1)
+    if os.path.isfile(READY_MODEL):
+        from gdpnet import bake
+
+        head = gdpnet.demo_head()
+        ref["ready_vertices"] = bake.plan_bake(None, head["vertices"], audio=os.path.join(data_dir, "tone.wav"),
+                                               scene_fps=24.0).frame_vertices()
     np.savez(os.path.join(data_dir, "reference.npz"), **ref)
     return ref
 
@@ -334,8 +351,9 @@ def chroot(wheel, tmp_path_factory):
     maps_ok = [os.path.join(GLIBC_DIR, n) for n in GLIBC + PYTHON_SYSTEM_LIBS] + [
         LD_SO, py["prefix"], os.path.dirname(py["exe"]), "/site/gdpnet", "/site/gdpnet.libs"]
     maps_numpy = ["/site/numpy", "/site/numpy.libs"] + [os.path.join(GLIBC_DIR, n) for n in NUMPY_SYSTEM_LIBS]
+    ready_in_wheel = "gdpnet/models/ready.safetensors" in zipfile.ZipFile(wheel).namelist()
     return {"root": root, "python": py, "maps_ok": maps_ok, "maps_numpy": maps_numpy, "reference": ref is not None,
-            "skipped_extensions": skipped_ext}
+            "skipped_extensions": skipped_ext, "ready_model": ready_in_wheel}
 
 
 def test_portable_module_in_chroot(chroot):
@@ -362,7 +380,8 @@ def test_portable_module_in_chroot(chroot):
     assert result["native"] == "/site/" + MODULE
     expected = {"module_location", "decode_wav", "decode_flac", "decode_ogg", "decode_mp3", "features",
                 "train_save_load_predict", "read_ply", "mesh_round_trip_and_hierarchy", "openmp",
-                "synthesize_says_unavailable", "mapped_files_module_alone", "mapped_files"} | ({"reference_model"} if chroot["reference"] else set())
+                "synthesize_says_unavailable", "mapped_files_module_alone", "mapped_files"} | ({"reference_model"} if chroot["reference"] else set()) \
+        | ({"ready_model"} if chroot["ready_model"] else set())
     assert set(result["checks"]) == expected
     assert any(m.startswith("/site/gdpnet.libs/libsndfile-") for m in result["mapped_module_alone"])
     assert not any("libgcc_s" in m or "libstdc++" in m for m in result["mapped_module_alone"])

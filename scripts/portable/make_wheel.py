@@ -1,10 +1,12 @@
 """Writes the portable gdpnet wheel before auditwheel repairs it (scripts/build_portable.sh).
 
-The wheel holds every git-tracked gdpnet/*.py and *.pyi, the portable module under the
-developer build's file name (gdpnet/_native.cpython-311-x86_64-linux-gnu.so, so no loader
-is needed), gdpnet/_native.requires (the CPU flags gdpnet/_cpu.py checks before loading
-it), the third-party licence texts in gdpnet/licenses/ (they travel with the
-package folder, into the Blender add-on too) and the metadata. Its tag is
+The wheel holds every git-tracked gdpnet/*.py and *.pyi, the git-tracked files of
+gdpnet/models/ (the shipped ready model and its provenance, docs/ready-model.md), the
+portable module under the developer build's file name
+(gdpnet/_native.cpython-311-x86_64-linux-gnu.so, so no loader is needed),
+gdpnet/_native.requires (the CPU flags gdpnet/_cpu.py checks before loading it), the
+third-party licence texts in gdpnet/licenses/ (they travel with the package folder, into
+the Blender add-on too) and the metadata. Its tag is
 cp311-cp311-linux_x86_64; auditwheel then bundles libsndfile and retags it manylinux_2_28.
 """
 from __future__ import annotations
@@ -24,14 +26,21 @@ TAG = "cp311-cp311-linux_x86_64"
 EPOCH = (2020, 1, 1, 0, 0, 0)
 
 
+#: Package data: the folders inside gdpnet/ whose git-tracked files the wheel carries.
+DATA_DIRS = ("gdpnet/models",)
+
+
 def tracked_sources(root: str) -> list[str]:
-    """gdpnet/*.py and gdpnet/*.pyi known to git (the package's own files, nothing stray)."""
+    """gdpnet/*.py and gdpnet/*.pyi known to git (the package's own files, nothing stray),
+    and the git-tracked files directly inside DATA_DIRS (the ready model)."""
     try:
-        out = subprocess.run(["git", "-C", root, "ls-files", "-z", "--", "gdpnet/*.py", "gdpnet/*.pyi"],
-                             check=True, capture_output=True).stdout
+        out = subprocess.run(["git", "-C", root, "ls-files", "-z", "--", "gdpnet/*.py", "gdpnet/*.pyi",
+                              *DATA_DIRS], check=True, capture_output=True).stdout
     except (OSError, subprocess.CalledProcessError) as exc:
         sys.exit(f"make_wheel: cannot list the package's files with git in {root}: {exc}")
-    files = sorted(p for p in out.decode().split("\0") if p and os.path.dirname(p) == "gdpnet")
+    files = sorted(p for p in out.decode().split("\0")
+                   if p and (os.path.dirname(p) == "gdpnet" and p.endswith((".py", ".pyi"))
+                             or os.path.dirname(p) in DATA_DIRS))
     if "gdpnet/__init__.py" not in files:
         sys.exit(f"make_wheel: git lists no gdpnet/__init__.py in {root}")
     missing = [p for p in files if not os.path.isfile(os.path.join(root, p))]

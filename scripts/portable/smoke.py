@@ -8,7 +8,9 @@ DIR holds tone.wav, tone.flac, tone.ogg, tone.mp3 (1.5 s: 440 Hz + 1320 Hz), hea
 model.safetensors (the developer build's features, decoded samples and predictions).
 Checks: the module's location; decoding of each format (rate, length, pitch); native
 features; a small model trained here, saved, loaded and predicting; the reference model
-predicting what the developer build predicted; PLY/OBJ reading and writing; the mesh
+predicting what the developer build predicted; the shipped ready model (where the package
+holds one) baking tone.wav onto the demo head, against the developer build's vertices when
+reference.npz has them; PLY/OBJ reading and writing; the mesh
 hierarchy (OpenMesh's decimater); OpenMP threads; synthesize() saying this build has no
 speech synthesiser; and, with --allow-map, that every file mapped into the process lies
 under one of the allowed prefixes: once with the module loaded alone, once with NumPy and
@@ -210,6 +212,29 @@ def main() -> int:
                 raise AssertionError(f"differs from the developer build's prediction by {err:g} "
                                      f"(displacements up to {scale:g})")
             return f"{v.shape}, max difference {err:.2e} (displacements up to {scale:.2e})"
+        _()
+
+    if os.path.isfile(os.path.join(os.path.dirname(gdpnet.__file__), "models", "ready.safetensors")):
+        @check("ready_model")
+        def _():
+            path = gdpnet.ready_model_path()
+            if a.expect_prefix and not os.path.abspath(path).startswith(a.expect_prefix.rstrip("/") + "/"):
+                raise AssertionError(f"{path} is not under {a.expect_prefix}")
+            from gdpnet import bake
+
+            h = gdpnet.demo_head()
+            plan = bake.plan_bake(None, h["vertices"], audio=os.path.join(data, "tone.wav"), scene_fps=24.0)
+            v = plan.frame_vertices()
+            if v.shape != (plan.num_frames, len(h["vertices"]), 3) or not np.all(np.isfinite(v)):
+                raise AssertionError(f"baked vertices of shape {v.shape}")
+            if ref is not None and "ready_vertices" in ref:
+                scale = float(np.max(np.abs(ref["ready_vertices"] - h["vertices"]))) or 1.0
+                err = float(np.max(np.abs(v - ref["ready_vertices"])))
+                if v.shape != ref["ready_vertices"].shape or err > 1e-4 * scale + 1e-6:
+                    raise AssertionError(f"differs from the developer build's bake by {err:g} "
+                                         f"(displacements up to {scale:g})")
+                return f"{plan.num_frames} frames on the demo head, max difference {err:.2e}"
+            return f"{plan.num_frames} frames on the demo head"
         _()
 
     @check("read_ply")

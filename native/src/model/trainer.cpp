@@ -446,7 +446,13 @@ Model Trainer::model() const {
   json summary{{"constraint", constraint_name(tc_.constraint)}, {"epochs", epoch_},
                {"global_step", global_step_}, {"seed", tc_.seed},
                {"adam_eps_effective", effective_adam_eps()}};
-  if (!history_.empty()) summary["last_epoch"] = stats_to_json(history_.back());
+  if (!history_.empty()) {
+    // No wall-clock time in the model file: the same data, configs and seed give the
+    // same bytes. The epochs' seconds stay in history (the training report).
+    json last = stats_to_json(history_.back());
+    last.erase("seconds");
+    summary["last_epoch"] = std::move(last);
+  }
   return Model(net_.config(), names_, norm_, std::vector<float>(params_.begin(), params_.end()),
                {{"training", summary.dump()}});
 }
