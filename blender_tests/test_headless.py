@@ -240,8 +240,9 @@ def test_refused_inputs_exit_2_with_the_message(tmp):
                      "--out", out)
         check(r.returncode == 2 and f"gdpnet bake: error: --scene {scene}" in r.stderr and message in r.stderr
               and "Traceback" not in r.stderr, f"--scene {scene}: expected exit 2 with {message!r}", r)
-    r = bake_cmd("--audio", FX("speech.wav"), "--mesh", FX("head.ply"), "--out", out)
-    check(r.returncode == 2 and "--model" in r.stderr, "argparse: --model is required", r)
+    ready_out = os.path.join(tmp, "ready.blend")
+    r = bake_cmd("--audio", FX("speech.wav"), "--mesh", FX("head.ply"), "--out", ready_out)
+    check(r.returncode == 0 and os.path.isfile(ready_out), "without --model the ready model bakes", r)
     check(not os.path.exists(out), "a refused bake wrote its output")
 
 

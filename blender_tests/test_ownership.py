@@ -279,7 +279,11 @@ def test_panel_draws_each_state():
             panel.draw(type("P", (), {"layout": _Layout(log)})(), bpy.context)
             return log
 
-        h.check(("label", "choose a model file") in draw(), "no hint without a model")
+        log = draw()  # no model chosen: the shipped ready model
+        h.check(("label", "Ready model (trained on the demo head)") in log, f"no ready-model line: {log}")
+        h.check(any(e[0] == "prop" and e[1] == "target" for e in log), f"no Target menu: {log}")
+        s.model_path = os.path.join(FX.dir, "no such model.safetensors")
+        h.check(any(e[0] == "label" and "does not exist" in e[1] for e in draw()), "no hint for a missing model")
         s.model_path = FX.model
         s.style = "__MIX__"
         log = draw()

@@ -37,7 +37,6 @@ def core():
 
 def retargeting():
     """gdpnet.retarget, the bpy-free half of a bake onto a character's own keys."""
-    g = gdpnet()
-    import gdpnet.retarget  # noqa: F401
+    import importlib
 
-    return g.retarget
+    return importlib.import_module(gdpnet().__name__ + ".retarget")
