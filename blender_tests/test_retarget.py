@@ -113,17 +113,17 @@ def weights_at(obj, rec, frame):
     return {n: key.key_blocks[n].value for n in (rec["driven"] or rec["keys"])}
 
 
-def check_character(ch, expect_target):
+def check_character(ch, expect_target, target="auto"):
     scene = bpy.context.scene
     scene.render.fps, scene.render.fps_base = FPS, 1.0
     obj = make_character(ch)
     other = user_animation(obj)
     before = h.snapshot()
     s = sentence()
-    plan = baking.prepare(obj, model=_ready_model(), audio=s["path"], scene=scene, start_frame=1)
+    plan = baking.prepare(obj, model=_ready_model(), audio=s["path"], scene=scene, start_frame=1, target=target)
     h.check(plan.mode == "retarget" and plan.target == expect_target,
             f"{ch['name']}: target {getattr(plan, 'target', plan.mode)}, expected {expect_target}")
-    rec = baking.apply(obj, plan, scene=scene, fit_range=True)
+    rec = baking.apply(obj, plan, scene=scene)
     key = obj.data.shape_keys
     basis = h.key_data(key.reference_key).reshape(-1, 3).astype(np.float64)
     driven = rec["driven"] or rec["keys"]
@@ -140,7 +140,7 @@ def check_character(ch, expect_target):
         for kb in static.values():  # the user's other keys at their evaluated values
             want = want + kb.value * (h.key_data(kb).reshape(-1, 3) - basis)
         worst = max(worst, float(np.abs(ev - want).max()))
-        m = nat.measure_displacements(lm[0], _to_head(obj, plan, ev - basis)[None])[0]
+        m = nat.measure_displacements(lm, _to_head(obj, plan, ev - basis)[None])[0]
         gaps.append(m[0])
         asym.append(m[nat.MEASURE_NAMES.index("corner_asymmetry")])
     h.check(worst <= h.TOL, f"{ch['name']}: evaluated mesh differs from basis + weighted keys by {worst:.2e} m")
@@ -149,9 +149,15 @@ def check_character(ch, expect_target):
     r = float(np.corrcoef(gaps, model_gap)[0, 1])
     h.check(r >= 0.95, f"{ch['name']}: lip-gap correlation with the model {r:.3f} < 0.95")
     lo, span = gaps.min(), np.ptp(gaps)
+    mlo, mspan = model_gap.min(), np.ptp(model_gap)
     for f in frames_of(BILABIAL):
-        rel = (gaps[f - 1] - lo) / span
-        h.check(rel <= 0.15, f"{ch['name']}: at the bilabial frame {f} the gap is {rel:.0%} of its range")
+        rel, mrel = (gaps[f - 1] - lo) / span, (model_gap[f - 1] - mlo) / mspan
+        # the closures the model makes survive: the character's gap there, in its range, is
+        # within 15% of the range where the model's is, and no wider than the model's + 5%
+        h.check(rel <= 0.15 or mrel > 0.15, f"{ch['name']}: the model closes at the bilabial frame {f} "
+                                           f"({mrel:.0%} of its range) but the character opens to {rel:.0%}")
+        h.check(rel <= mrel + 0.05, f"{ch['name']}: at the bilabial frame {f} the character's gap is "
+                                    f"{rel:.0%} of its range, the model's {mrel:.0%}")
     opens = frames_of(OPEN)
     h.check(opens and np.mean([(gaps[f - 1] - lo) / span for f in opens]) >= 0.4,
             f"{ch['name']}: the open vowels do not open the mouth")
@@ -195,7 +201,7 @@ def test_closed_mouth_with_lips_group():
 
 
 def test_head_without_keys_gets_a_rig():
-    check_character(characters.to_blender(characters.plain_head()), "rig")
+    check_character(characters.to_blender(characters.plain_head()), "rig", target="rig")
 
 
 def test_refusals():

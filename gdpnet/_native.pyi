@@ -206,3 +206,28 @@ class MGCN:
     norm_scale: float
     normalised: bool
     steps: int
+
+# Retargeting onto a character's shape keys (native/python/bind_retarget.cpp): mouth
+# landmarks and scale-free mouth measures, and the bounded least-squares weight solver.
+MEASURE_NAMES: list[str]  # lip_gap, mouth_width, protrusion, jaw_drop, upper_lip_raise, lower_lip_drop,
+                          # corner_height, corner_asymmetry, mouth_shift
+
+class MouthLandmarks:
+    centre: npt.NDArray[np.float64]         # (3,)
+    width: float
+    upper: npt.NDArray[np.int32]
+    lower: npt.NDArray[np.int32]
+    left_corner: npt.NDArray[np.int32]
+    right_corner: npt.NDArray[np.int32]
+    chin: npt.NDArray[np.int32]
+    upper_weights: npt.NDArray[np.float64]
+    lower_weights: npt.NDArray[np.float64]
+    left_weights: npt.NDArray[np.float64]
+    right_weights: npt.NDArray[np.float64]
+    chin_weights: npt.NDArray[np.float64]
+
+def mouth_landmarks(rest: npt.ArrayLike, lips: Sequence[int]) -> MouthLandmarks: ...
+def measure_displacements(landmarks: MouthLandmarks, displacement: npt.ArrayLike) -> npt.NDArray[np.float32]: ...
+def solve_weights(effects: npt.ArrayLike, targets: npt.ArrayLike, smoothness: float = 0.01, ridge: float = 1e-4,
+                  measure_weights: Optional[Sequence[float]] = None, max_sweeps: int = 200,
+                  tolerance: float = 1e-4, progress: Progress = None, cancel: Cancel = None) -> dict: ...

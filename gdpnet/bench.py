@@ -2,7 +2,8 @@
 
 Each figure is measured in a fresh child process so that its peak memory (the
 process's high-water mark of resident memory, VmHWM) belongs to that figure alone.
-Times are medians over --repeats runs after a warm-up.
+Times are medians over --repeats runs after a warm-up; the retargeting solve (seconds
+per call) is the median of 3 to 5 runs.
 """
 from __future__ import annotations
 
@@ -177,6 +178,93 @@ def _child_vocaset_epoch(args) -> list[dict]:
     ]
 
 
+#: ARKit's 52 blendshapes with a plausible effect on the mouth measures (fractions of the
+#: mouth width at weight 1, in the order of _native.MEASURE_NAMES: lip_gap, mouth_width,
+#: protrusion, jaw_drop, upper_lip_raise, lower_lip_drop, corner_height,
+#: corner_asymmetry, mouth_shift). Keys not listed (eyes, brows) do not move the mouth.
+#: Many are correlated (funnel / pucker, the smile / stretch / dimple pairs, jawOpen /
+#: lowerDown) and most come in left-right pairs, as on a real character.
+_ARKIT_MOUTH = {
+    "jawOpen": (0.30, -0.03, 0.0, 0.32, 0.0, 0.30, -0.05, 0, 0),
+    "jawForward": (0.0, 0.0, 0.04, 0.02, 0.0, -0.01, 0.0, 0, 0),
+    "jawLeft": (0.0, 0.0, 0.0, 0.01, 0.0, 0.0, 0.0, 0.01, 0.08),
+    "jawRight": (0.0, 0.0, 0.0, 0.01, 0.0, 0.0, 0.0, -0.01, -0.08),
+    "mouthClose": (-0.06, 0.0, 0.0, 0.0, -0.02, -0.04, 0.0, 0, 0),
+    "mouthFunnel": (0.08, -0.15, 0.10, 0.0, 0.04, 0.04, 0.0, 0, 0),
+    "mouthPucker": (0.0, -0.22, 0.12, 0.0, 0.0, 0.0, 0.01, 0, 0),
+    "mouthLeft": (0.0, -0.01, 0.0, 0.0, 0.0, 0.0, 0.0, 0.03, 0.12),
+    "mouthRight": (0.0, -0.01, 0.0, 0.0, 0.0, 0.0, 0.0, -0.03, -0.12),
+    "mouthSmileLeft": (0.01, 0.06, -0.01, 0.0, 0.01, 0.0, 0.05, 0.10, 0.03),
+    "mouthSmileRight": (0.01, 0.06, -0.01, 0.0, 0.01, 0.0, 0.05, -0.10, -0.03),
+    "mouthFrownLeft": (0.0, 0.01, 0.0, 0.0, 0.0, 0.01, -0.04, -0.08, 0.005),
+    "mouthFrownRight": (0.0, 0.01, 0.0, 0.0, 0.0, 0.01, -0.04, 0.08, -0.005),
+    "mouthDimpleLeft": (0.0, 0.03, -0.01, 0.0, 0.0, 0.0, 0.01, 0.02, 0.015),
+    "mouthDimpleRight": (0.0, 0.03, -0.01, 0.0, 0.0, 0.0, 0.01, -0.02, -0.015),
+    "mouthStretchLeft": (0.01, 0.07, -0.01, 0.0, 0.0, 0.01, -0.01, -0.02, 0.03),
+    "mouthStretchRight": (0.01, 0.07, -0.01, 0.0, 0.0, 0.01, -0.01, 0.02, -0.03),
+    "mouthRollLower": (-0.02, 0.0, -0.03, 0.0, 0.0, -0.02, 0.0, 0, 0),
+    "mouthRollUpper": (-0.02, 0.0, -0.02, 0.0, -0.02, 0.0, 0.0, 0, 0),
+    "mouthShrugLower": (-0.03, 0.0, 0.02, 0.0, 0.0, -0.03, 0.0, 0, 0),
+    "mouthShrugUpper": (0.02, 0.0, 0.01, 0.0, 0.02, 0.0, 0.0, 0, 0),
+    "mouthPressLeft": (-0.01, 0.01, 0.0, 0.0, -0.005, -0.005, 0.0, 0.005, 0.005),
+    "mouthPressRight": (-0.01, 0.01, 0.0, 0.0, -0.005, -0.005, 0.0, -0.005, -0.005),
+    "mouthLowerDownLeft": (0.04, 0.0, 0.0, 0.0, 0.0, 0.04, 0.0, 0.005, 0.0),
+    "mouthLowerDownRight": (0.04, 0.0, 0.0, 0.0, 0.0, 0.04, 0.0, -0.005, 0.0),
+    "mouthUpperUpLeft": (0.04, 0.0, 0.0, 0.0, 0.04, 0.0, 0.0, 0.01, 0.0),
+    "mouthUpperUpRight": (0.04, 0.0, 0.0, 0.0, 0.04, 0.0, 0.0, -0.01, 0.0),
+    "cheekPuff": (0.0, 0.02, 0.01, 0.0, 0.0, 0.0, 0.0, 0, 0),
+    "tongueOut": (0.01, 0.0, 0.0, 0.01, 0.0, 0.01, 0.0, 0, 0),
+    "noseSneerLeft": (0.01, 0.0, 0.0, 0.0, 0.01, 0.0, 0.0, 0.003, 0.0),
+    "noseSneerRight": (0.01, 0.0, 0.0, 0.0, 0.01, 0.0, 0.0, -0.003, 0.0),
+    "cheekSquintLeft": (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.005, 0.005, 0.0),
+    "cheekSquintRight": (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.005, -0.005, 0.0),
+}
+_ARKIT_KEYS = 52
+
+
+def _retarget_problem(frames: int, seed: int = 0):
+    """ARKit-like effects (9, 52) and speech-like targets (frames, 9): smooth weights of the
+    mouth keys (a few hertz at 60 fps, often at rest, sometimes saturated) through the
+    effects, plus a smooth part no key reproduces (another head's motion)."""
+    rng = np.random.default_rng(seed)
+    mouth = np.array(list(_ARKIT_MOUTH.values()), np.float64).T  # (9, keys that move the mouth)
+    mouth = mouth * (1 + 0.1 * rng.standard_normal(mouth.shape))  # no two characters alike
+    effects = np.zeros((mouth.shape[0], _ARKIT_KEYS))
+    effects[:, :mouth.shape[1]] = mouth
+
+    def smooth(n_cols, sigma):  # Gaussian-filtered noise along time, unit spread
+        x = rng.standard_normal((frames + 8 * sigma, n_cols))
+        t = np.arange(-4 * sigma, 4 * sigma + 1)
+        kernel = np.exp(-0.5 * (t / sigma) ** 2)
+        y = np.stack([np.convolve(x[:, j], kernel, "valid") for j in range(n_cols)], 1)[:frames]
+        return y / y.std(0)
+
+    active = rng.random(mouth.shape[1]) < 0.7
+    weights = np.clip(0.35 * smooth(mouth.shape[1], 4) - 0.1, 0, 1) * active
+    targets = weights @ mouth.T + 0.01 * smooth(mouth.shape[0], 10)
+    return effects, targets.astype(np.float32)
+
+
+def _child_retarget(args) -> list[dict]:
+    """Ten minutes at 60 fps retargeted onto 52 ARKit-like keys (the default solver settings)."""
+    from ._native import MEASURE_NAMES, solve_weights
+
+    frames = 36000
+    effects, targets = _retarget_problem(frames)
+    times, result = [], None
+    for _ in range(max(3, min(args.repeats, 5))):
+        t0 = time.perf_counter()
+        result = solve_weights(effects, targets)
+        times.append(time.perf_counter() - t0)
+    return [
+        {"name": "retarget_solve", "value": round(float(np.median(times)), 3), "unit": "s", "frames": frames,
+         "keys": effects.shape[1], "active_keys": int((np.abs(effects).sum(0) > 0).sum()),
+         "measures": len(MEASURE_NAMES), "sweeps": result["sweeps"], "coarse_sweeps": result["coarse_sweeps"],
+         "converged": result["converged"], "runs": len(times),
+         "note": "median solve_weights time, default settings, ARKit-like effects, speech-like targets"},
+    ]
+
+
 def _portable_site(args) -> str | None:
     """The folder of the portable module to compare with, or None."""
     if args.no_portable:
@@ -223,7 +311,7 @@ def add_arguments(b) -> None:
     b.add_argument("--no-portable", action="store_true", help="skip the portable module's runs")
     b.add_argument("--rounds", type=int, default=3,
                    help="interleaved rounds of the inference figures when comparing builds")
-    b.add_argument("--only", choices=["infer", "train", "vocaset"], help=argparse.SUPPRESS)
+    b.add_argument("--only", choices=["infer", "train", "vocaset", "retarget"], help=argparse.SUPPRESS)
 
 
 def check_arguments(args) -> None:
@@ -241,7 +329,8 @@ def run(args) -> int:
     """Prints the figures; 1 when a measuring child process failed."""
     check_arguments(args)
     if args.only:
-        child = {"infer": _child_infer, "train": _child_train, "vocaset": _child_vocaset_epoch}
+        child = {"infer": _child_infer, "train": _child_train, "vocaset": _child_vocaset_epoch,
+                 "retarget": _child_retarget}
         rows = child[args.only](args)
         if args.only == "infer":
             rows.append(_module_row())
@@ -263,7 +352,7 @@ def run(args) -> int:
                 # from a folder without a gdpnet/ of its own, so that only `portable` is seen
                 infer.append(_run_child(args, "infer", os.path.abspath(portable), cwd=portable))
         rows += _merge_rounds(infer)
-        for part in ("train",) + (("vocaset",) if args.vocaset_epoch else ()):
+        for part in ("train", "retarget") + (("vocaset",) if args.vocaset_epoch else ()):
             rows += _run_child(args, part, pkg_root)
     except RuntimeError as exc:  # a child's failure, with its stderr
         print(f"gdpnet bench: failed: {exc}", file=sys.stderr)

@@ -140,8 +140,9 @@ def read_inputs(obj, *, model=None, audio=None, features=None, subject=None, sen
     ``style=None`` is the default, the mean style; ``model=None`` the shipped ready model.
     ``target`` is "topology" (the model's own vertices, ``mode`` basis or per-frame),
     "keys" (drive the mesh's own shape keys: ``keys`` a preset name, a list or "auto"),
-    "rig" (build the mouth rig's keys on the mesh and drive them) or "auto" (topology when
-    the vertex count is the model's, else keys when the mesh has shape keys, else rig).
+    "rig" (build the mouth rig's keys on the mesh and drive them) or "auto" (keys when the
+    mesh has shape keys of a preset, ARKit or visemes; else topology when the vertex count
+    is the model's; else keys when the mesh has shape keys; else rig).
     Raises BakeError naming the problem."""
     scene = scene or bpy.context.scene
     check_object(obj)
@@ -184,7 +185,11 @@ def resolve_target(obj, target, model) -> str:
     m = core().load_model(model)
     n = len(obj.data.vertices)
     if n == m.num_vertices:
-        return "topology"
+        try:  # the model's topology, unless the mesh has keys of a preset (ARKit, visemes)
+            retargeting().match_keys(own_keys(obj), None)
+            return "keys"
+        except ValueError:
+            return "topology"
     try:
         retargeting().find_lips(read_character(obj))
     except ValueError as exc:
@@ -556,6 +561,9 @@ def _remove(obj, rec, keep_record=False):
             kb.value = value
     if not keep_record and RECORD in key.keys():
         del key[RECORD]
+        ad = key.animation_data
+        if rec.get("animation_data_created") and ad is not None and ad.action is None and not ad.nla_tracks:
+            key.animation_data_clear()  # the bake made it and nothing else uses it
     return channel
 
 
@@ -661,6 +669,7 @@ def apply(obj, plan, *, scene=None, add_sound=True, fit_range=False, pack_audio=
         if written != len(curve_keys):
             raise RuntimeError(f"{type(writer).__name__} wrote {written} F-curves for {len(curve_keys)} shape keys")
 
+        ad_created = key.animation_data is None
         ad = key.animation_data or key.animation_data_create()
         track = ad.nla_tracks.new()
         track.name = TRACK
@@ -706,6 +715,7 @@ def apply(obj, plan, *, scene=None, add_sound=True, fit_range=False, pack_audio=
                action=action.name, track=track.name,
                strip={"scene": scene.name, "name": sound.name} if sound is not None else None,
                basis_created=bool(undo.basis or (old or {}).get("basis_created")),
+               animation_data_created=bool(ad_created or (old or {}).get("animation_data_created")),
                warnings=warnings)
     key[RECORD] = json.dumps(rec)
     obj.data.update()

@@ -13,6 +13,7 @@
 //   bind_io.cpp     meshes, audio decoding and noise, feature windows
 //   bind_synth.cpp  speech synthesis, articulation, mouth rig, demo head
 //   bind_mgcn.cpp   MeshHierarchy, MGCNConfig, MGCN
+//   bind_retarget.cpp  mouth landmarks and measures, shape-key weight solver
 #pragma once
 
 #include "gdpnet/common.h"
@@ -102,5 +103,6 @@ void bind_train(py::module_& m);
 void bind_io(py::module_& m);
 void bind_synth(py::module_& m);
 void bind_mgcn(py::module_& m);
+void bind_retarget(py::module_& m);
 
 }  // namespace gdpnet::python

@@ -53,4 +53,5 @@ PYBIND11_MODULE(_native, m) {
   bind_synth(m);
   m.def("max_threads", [] { return omp_get_max_threads(); }, "OpenMP threads used by default.");
   bind_mgcn(m);
+  bind_retarget(m);
 }
