@@ -3,7 +3,7 @@
 Each is a head in the head frame (metres, y up, face towards +z; FLAME's frame) with its own
 shape keys, the kinds an animator brings:
 
-* ``arkit_head()``: the demo head with ARKit-style keys (all 52 names; the mouth keys built
+* ``arkit_head()``: a wider demo head with ARKit-style keys (all 52 names; the mouth keys built
   from the mouth rig and local sculpts, eye/brow/nose/cheek keys that move the face away from
   the mouth, ``tongueOut`` empty as on a head without a tongue);
 * ``viseme_head()``: a re-meshed demo head (every triangle split in four, the vertices in a
@@ -131,8 +131,9 @@ def _arkit_keys(v, lips) -> dict:
 
 
 def arkit_head() -> dict:
-    """The demo head with ARKit-style keys (52 names, in ARKit's order)."""
+    """The demo head, 8% wider and 5% shorter, with ARKit-style keys (52 names, in ARKit's order)."""
     v, f, loop, lips, regions = _demo()
+    v = (v * np.array([1.08, 0.95, 1.0], np.float32)).astype(np.float32)
     return dict(name="ARKit head", vertices=v, faces=f, keys=_arkit_keys(v, loop), lips_group=None,
                 regions=regions)
 
