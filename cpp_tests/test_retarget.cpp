@@ -101,6 +101,15 @@ TEST(RetargetMeasures, DemoHeadLandmarks) {
     EXPECT_GT(V(i, 1), lm.centre.y() - 1.21 * lm.width);
     EXPECT_GT(V(i, 2), lm.centre.z() - lm.width) << "chin vertex " << i << " is not on the front";
   }
+  // Teeth behind the chin (copies of the chin region pushed back) are not the chin.
+  MatR<float> with_teeth(V.rows() + int64_t(lm.chin.size()), 3);
+  with_teeth.topRows(V.rows()) = V;
+  for (size_t j = 0; j < lm.chin.size(); ++j) {
+    with_teeth.row(V.rows() + int64_t(j)) = V.row(lm.chin[j]);
+    with_teeth(V.rows() + int64_t(j), 2) -= float(0.3 * lm.width);
+  }
+  const MouthLandmarks lt = mouth_landmarks(with_teeth, head().mouth_loop);
+  EXPECT_EQ(lt.chin, lm.chin);
   for (const auto* w : {&lm.upper_weights, &lm.lower_weights, &lm.left_weights, &lm.right_weights, &lm.chin_weights}) {
     double s = 0;
     for (double x : *w) {
@@ -387,7 +396,8 @@ TEST(RetargetSolver, KktConditionsOnRandomProblems) {
       EXPECT_LE(r.weights.maxCoeff(), 1.f);
       const double scale = gradient(p, MatR<double>::Zero(p.B.rows(), p.A.cols()), cfg).cwiseAbs().maxCoeff();
       // float weights: the gradient is exact up to their rounding
-      EXPECT_LT(kkt_violation(p, r.weights.cast<double>(), cfg), 1e-5 * scale) << "seed " << seed << " lambda " << lambda;
+      EXPECT_LT(kkt_violation(p, r.weights.cast<double>(), cfg), 1e-5 * scale)
+          << "seed " << seed << " lambda " << lambda;
       EXPECT_NEAR(r.objective, objective(p.A, p.B, r.weights, cfg), 1e-12 * (1 + r.objective));
     }
   }
@@ -515,7 +525,8 @@ TEST(RetargetSolver, ProgressAndCancel) {
   const Problem p = random_problem(300, 6, 12, 9);
   SolveConfig cfg = tight(0.05, 1e-4);
   std::vector<std::pair<int64_t, int64_t>> calls;
-  const SolveResult r = solve_weights(p.A, p.B, cfg, [&](int64_t done, int64_t total) { calls.emplace_back(done, total); });
+  const SolveResult r =
+      solve_weights(p.A, p.B, cfg, [&](int64_t done, int64_t total) { calls.emplace_back(done, total); });
   ASSERT_EQ(int(calls.size()), r.sweeps);
   for (size_t i = 0; i < calls.size(); ++i) {
     EXPECT_EQ(calls[i].first, int64_t(i) + 1);

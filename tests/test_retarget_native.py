@@ -56,7 +56,7 @@ def test_landmarks_of_the_demo_head(head, landmarks):
     assert v[landmarks.upper, 1].min() > v[landmarks.lower, 1].max()
     assert v[landmarks.left_corner, 0].min() > v[landmarks.right_corner, 0].max()
     assert np.all(v[landmarks.chin, 1] < landmarks.centre[1] - 0.29 * landmarks.width)
-    assert not set(landmarks.chin) & set(head["lip_vertices"])
+    assert not set(landmarks.chin) & set(head["mouth_loop"])
     assert "MouthLandmarks" in repr(landmarks)
 
 

@@ -97,36 +97,47 @@ void bind_retarget(py::module_& m) {
   for (int i = 0; i < retarget::kMeasures; ++i) names.append(retarget::measure_name(i));
   m.attr("MEASURE_NAMES") = names;
 
-  py::class_<retarget::MouthLandmarks>(
+  using Landmarks = retarget::MouthLandmarks;
+  py::class_<Landmarks> cls(
       m, "MouthLandmarks",
       "Mouth landmarks of a rest mesh in the canonical head frame (y up, face towards +z, x to the "
       "character's left), from mouth_landmarks(). Vertex sets are int32 index arrays, each with weights "
-      "summing to 1 (fixed by the rest shape).")
-      .def_property_readonly("centre", [](const retarget::MouthLandmarks& l) {
-             return copy_array(l.centre.data(), {3});
-           }, "Mouth centre (3,), in the mesh's unit: x, y half way between the corners, z the lips' mean.")
-      .def_property_readonly("width", [](const retarget::MouthLandmarks& l) { return l.width; },
-                             "Rest corner-to-corner mouth width W, in the mesh's unit; every measure is divided by it.")
-      .def_property_readonly("upper", [](const retarget::MouthLandmarks& l) { return int_array(l.upper); },
-                             "Central upper-lip vertices (above the line through the corners).")
-      .def_property_readonly("lower", [](const retarget::MouthLandmarks& l) { return int_array(l.lower); },
-                             "Central lower-lip vertices (below the line through the corners).")
-      .def_property_readonly("left_corner", [](const retarget::MouthLandmarks& l) { return int_array(l.left_corner); },
-                             "Left mouth corner vertices (largest x: the character's left).")
-      .def_property_readonly("right_corner", [](const retarget::MouthLandmarks& l) { return int_array(l.right_corner); },
-                             "Right mouth corner vertices (smallest x).")
-      .def_property_readonly("chin", [](const retarget::MouthLandmarks& l) { return int_array(l.chin); },
-                             "Chin vertices: the front of the face 0.3 to 1.2 widths below the mouth.")
-      .def_property_readonly("upper_weights", [](const retarget::MouthLandmarks& l) { return double_array(l.upper_weights); })
-      .def_property_readonly("lower_weights", [](const retarget::MouthLandmarks& l) { return double_array(l.lower_weights); })
-      .def_property_readonly("left_weights", [](const retarget::MouthLandmarks& l) { return double_array(l.left_weights); })
-      .def_property_readonly("right_weights", [](const retarget::MouthLandmarks& l) { return double_array(l.right_weights); })
-      .def_property_readonly("chin_weights", [](const retarget::MouthLandmarks& l) { return double_array(l.chin_weights); })
-      .def("__repr__", [](const retarget::MouthLandmarks& l) {
-        return "<MouthLandmarks width=" + std::to_string(l.width) + " upper=" + std::to_string(l.upper.size()) +
-               " lower=" + std::to_string(l.lower.size()) + " corners=" + std::to_string(l.left_corner.size()) + "+" +
-               std::to_string(l.right_corner.size()) + " chin=" + std::to_string(l.chin.size()) + ">";
-      });
+      "summing to 1 (fixed by the rest shape).");
+  cls.def_property_readonly(
+         "centre", [](const Landmarks& l) { return copy_array(l.centre.data(), {3}); },
+         "Mouth centre (3,), in the mesh's unit: x, y half way between the corners, z the lips' mean.")
+      .def_property_readonly(
+          "width", [](const Landmarks& l) { return l.width; },
+          "Rest corner-to-corner mouth width W, in the mesh's unit; every measure is divided by it.");
+  struct VertexSet {
+    const char* name;
+    std::vector<int32_t> Landmarks::*indices;
+    const char* weights_name;
+    std::vector<double> Landmarks::*weights;
+    const char* doc;
+  };
+  const VertexSet sets[] = {
+      {"upper", &Landmarks::upper, "upper_weights", &Landmarks::upper_weights,
+       "Central upper-lip vertices (above the line through the corners)."},
+      {"lower", &Landmarks::lower, "lower_weights", &Landmarks::lower_weights,
+       "Central lower-lip vertices (below the line through the corners)."},
+      {"left_corner", &Landmarks::left_corner, "left_weights", &Landmarks::left_weights,
+       "Left mouth corner vertices (largest x: the character's left)."},
+      {"right_corner", &Landmarks::right_corner, "right_weights", &Landmarks::right_weights,
+       "Right mouth corner vertices (smallest x)."},
+      {"chin", &Landmarks::chin, "chin_weights", &Landmarks::chin_weights,
+       "Chin vertices: the front of the face 0.3 to 1.2 widths below the mouth."},
+  };
+  for (const VertexSet& v : sets) {
+    cls.def_property_readonly(v.name, [f = v.indices](const Landmarks& l) { return int_array(l.*f); }, v.doc);
+    cls.def_property_readonly(v.weights_name, [f = v.weights](const Landmarks& l) { return double_array(l.*f); },
+                              "Weights (float64, summing to 1) of the vertices of the same name.");
+  }
+  cls.def("__repr__", [](const Landmarks& l) {
+    return "<MouthLandmarks width=" + std::to_string(l.width) + " upper=" + std::to_string(l.upper.size()) +
+           " lower=" + std::to_string(l.lower.size()) + " corners=" + std::to_string(l.left_corner.size()) + "+" +
+           std::to_string(l.right_corner.size()) + " chin=" + std::to_string(l.chin.size()) + ">";
+  });
 
   m.def("mouth_landmarks", &landmarks, py::arg("rest"), py::arg("lips"),
         "Mouth landmarks of a rest mesh (N, 3) float32 in the canonical head frame (y up, face towards +z, x to "

@@ -10,8 +10,12 @@
 // the step goes to the maximum along it of the concave dual function
 //   phi(y) = c ||w(y) - z||^2 + 2 y.(A w(y) - b) - ||y||^2 / rho      (max phi = min of the QP),
 // found exactly (phi is piecewise quadratic along a line), which keeps it convergent however
-// small c is (many correlated keys and a tiny ridge make the pieces very unequal). Each frame keeps its multipliers, its last free set and S^-1 for
-// that set between sweeps, so a frame whose free set holds costs one Newton step.
+// small c is (many correlated keys and a tiny ridge make the pieces very unequal).
+//
+// Each frame keeps its multipliers, its last free set and S^-1 for that set between
+// sweeps; when a few keys join or leave the free set, S^-1 is updated by rank-one
+// (Sherman-Morrison) steps instead of being computed again. A frame whose free set holds
+// costs one Newton step.
 //
 // The kernels are instantiated for padded measure counts MP known at compile time
 // (kPaddedMeasures), so that the small products stay in registers.
@@ -126,15 +130,17 @@ class FrameQP {
 
   /// r = A w - b (MP values, 0 beyond M) for weights w (K values).
   static void fit_residual(const FrameMatrix& A, const double* w, const double* b, double* r) {
-    double acc[MP] = {};
+    // four independent sums (Kp is a multiple of 8, the padded keys' columns are zero)
+    double acc[4][MP] = {};
     const double* cols = A.columns.data();
-    for (int k = 0; k < A.K; ++k) {
-      const double wk = w[k];
-      const double* col = cols + int64_t(k) * MP;
+    for (int k = 0; k < A.Kp; k += 4)
+      for (int u = 0; u < 4; ++u) {
+        const double wk = w[k + u];
+        const double* col = cols + int64_t(k + u) * MP;
 #pragma omp simd
-      for (int m = 0; m < MP; ++m) acc[m] += col[m] * wk;
-    }
-    for (int m = 0; m < MP; ++m) r[m] = m < A.M ? acc[m] - b[m] : 0.0;
+        for (int m = 0; m < MP; ++m) acc[u][m] += col[m] * wk;
+      }
+    for (int m = 0; m < MP; ++m) r[m] = m < A.M ? (acc[0][m] + acc[1][m]) + (acc[2][m] + acc[3][m]) - b[m] : 0.0;
   }
 
  private:
@@ -155,12 +161,13 @@ class FrameQP {
     }
     int changed = 0;
     if (ready)
-      for (int k = 0; k < Kp && changed <= kMaxUpdatesPerChange; ++k) changed += (state[k] == kFree) != cache.free[k];
+      for (int k = 0; k < Kp; ++k) changed += int(state[k] == kFree) ^ int(cache.free[k]);
     if (ready && changed == 0) return;
     bool fresh = !ready || changed > kMaxUpdatesPerChange || *cache.updates + changed > kMaxUpdates;
     if (!fresh) {
       for (int k = 0; k < Kp && !fresh; ++k)
-        if ((state[k] == kFree) != cache.free[k]) fresh = !rank_one(A, k, state[k] == kFree ? 1.0 / c : -1.0 / c, inverse);
+        if ((state[k] == kFree) != cache.free[k])
+          fresh = !rank_one(A, k, state[k] == kFree ? 1.0 / c : -1.0 / c, inverse);
       *cache.updates = uint8_t(*cache.updates + changed);
     }
     if (fresh) {
@@ -242,7 +249,8 @@ class FrameQP {
     MapV<double>(v, A.Kp).noalias() =
         CMapV<double>(z, A.Kp) - rows.transpose() * Eigen::Map<const Eigen::Matrix<double, MP, 1>>(s.y_scaled.data());
     for (int m = 0; m < MP; ++m) s.y_scaled[size_t(m)] = m < A.M ? d[m] / c : 0.0;
-    MapV<double>(g, A.Kp).noalias() = rows.transpose() * Eigen::Map<const Eigen::Matrix<double, MP, 1>>(s.y_scaled.data());
+    MapV<double>(g, A.Kp).noalias() =
+        rows.transpose() * Eigen::Map<const Eigen::Matrix<double, MP, 1>>(s.y_scaled.data());
     double dd = 0;
     for (int m = 0; m < A.M; ++m) dd += d[m] * d[m];
     double slope = -dd / rho;  // h'(s) between breakpoints
@@ -262,14 +270,20 @@ class FrameQP {
       }
       events.push_back({hi, curvature});
     }
-    std::sort(events.begin(), events.end(), [](const auto& a, const auto& b) { return a.first < b.first; });
+    // earliest breakpoint first (a heap: the root usually comes after a few of them)
+    const auto later = [](const std::pair<double, double>& a, const std::pair<double, double>& b) {
+      return a.first > b.first;
+    };
+    std::make_heap(events.begin(), events.end(), later);
     double at = 0, h = slope0;
-    for (const auto& [when, change] : events) {
+    for (auto end = events.end(); end != events.begin(); --end) {
+      const auto [when, change] = events.front();
       const double next = h + slope * (when - at);
       if (next <= 0) break;
       h = next;
       at = when;
       slope += change;
+      std::pop_heap(events.begin(), end, later);
     }
     return at + h / -slope;
   }
@@ -341,14 +355,15 @@ class FrameQP {
 
   /// d = S^-1 F (MP values).
   static void direction(const double* inverse, const double* F, double* d) {
-    double acc[MP] = {};
-    for (int j = 0; j < MP; ++j) {
-      const double fj = F[j];
-      const double* col = inverse + j * MP;
+    double acc[2][MP] = {};
+    for (int j = 0; j < MP; j += 2)
+      for (int u = 0; u < 2; ++u) {
+        const double fj = F[j + u];
+        const double* col = inverse + (j + u) * MP;
 #pragma omp simd
-      for (int m = 0; m < MP; ++m) acc[m] += col[m] * fj;
-    }
-    std::copy(acc, acc + MP, d);
+        for (int m = 0; m < MP; ++m) acc[u][m] += col[m] * fj;
+      }
+    for (int m = 0; m < MP; ++m) d[m] = acc[0][m] + acc[1][m];
   }
 };
 

@@ -122,8 +122,9 @@ void find_chin(const MatR<float>& V, const std::vector<char>& is_lip, const Eige
       }
     if (V(i, 2) < zmax - cfg.chin_front_depth * W) continue;  // behind the surface
     const double dx = (V(i, 0) - c.x()) / half;
+    const double depth = ((c.y() - V(i, 1)) / W - cfg.chin_top) / cfg.chin_ramp;  // 0 at the region's top
     idx.push_back(i);
-    w.push_back(1 - dx * dx);
+    w.push_back((1 - dx * dx) * smoothstep01(depth));
   }
   normalise(idx, w);
 }
@@ -153,6 +154,7 @@ void LandmarkConfig::validate() const {
   positive(lip_falloff, "lip_falloff");
   positive(chin_top, "chin_top");
   positive(chin_bottom, "chin_bottom");
+  positive(chin_ramp, "chin_ramp");
   positive(chin_half_width, "chin_half_width");
   positive(chin_max_depth, "chin_max_depth");
   positive(chin_front_radius, "chin_front_radius");

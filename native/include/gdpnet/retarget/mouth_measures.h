@@ -67,15 +67,17 @@ struct LandmarkConfig {
   /// Lip vertices are weighted by exp(-(distance to the lip line / this)^2): on a painted
   /// band the lip edges count more than the skin far above or below them.
   double lip_falloff = 0.2;
-  /// Chin: non-lip vertices between these distances below the mouth centre ...
-  double chin_top = 0.3, chin_bottom = 1.2;
+  /// Chin: non-lip vertices between these distances below the mouth centre, weighted
+  /// from 0 at chin_top up to 1 at chin_top + chin_ramp (the skin just below the lower lip
+  /// follows the lip more than the jaw) ...
+  double chin_top = 0.3, chin_bottom = 1.2, chin_ramp = 0.3;
   /// ... within this of the centre in x (weighted by 1 - (dx / this)^2) ...
   double chin_half_width = 0.5;
   /// ... no further than this behind the centre ...
   double chin_max_depth = 1.0;
   /// ... and on the front surface: within chin_front_depth of the front-most vertex
-  /// found within chin_front_radius (in x and y) of it, so that teeth, tongue and the
-  /// inside of the mouth are left out.
+  /// around it (cells of chin_front_radius in x and y: its own and the eight next to it),
+  /// so that teeth, tongue and the inside of the mouth are left out.
   double chin_front_radius = 0.1, chin_front_depth = 0.1;
 
   /// InvalidArgument naming the first value out of range.

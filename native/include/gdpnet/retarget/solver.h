@@ -12,11 +12,12 @@
 //
 // Algorithm (block coordinate descent, exact in each frame):
 // - Each frame's weights are solved exactly with its neighbours held: a box QP in K
-//   unknowns whose data term has rank M, solved through its dual in M unknowns by a
-//   semismooth Newton method (a few M x M Cholesky solves; the factor is kept per frame
-//   and reused while the set of free keys stays the same). Correlated keys (many keys,
-//   few measures) therefore cost nothing extra, unlike coordinate-wise updates, whose
-//   convergence degrades with the correlation.
+//   unknowns whose data term has rank M, solved through its dual in the M multipliers by
+//   a semismooth Newton method with an exact line search (src/retarget/frame_qp.h). The
+//   M x M Newton matrix inverse is kept per frame and updated by rank-one steps when keys
+//   join or leave the free set. Correlated keys (many keys, few measures) cost nothing
+//   extra, unlike coordinate-wise updates, which need hundreds of sweeps when the columns
+//   are correlated and the ridge is small.
 // - Frames are swept forward then backward (symmetric Gauss-Seidel); a frame's solve
 //   starts from its previous multipliers.
 // - Smooth errors, which Gauss-Seidel removes slowly when lambda >> mu, are removed on
@@ -25,9 +26,9 @@
 //   interpolated as the next finer grid's start.
 // - Anderson acceleration over the symmetric sweeps (a short history of sweeps combined
 //   into an extrapolated point, projected onto the box and kept only when it lowers the
-//   objective) cuts the number of sweeps several fold.
-// The stopping rule is the largest weight change of a symmetric sweep on the full frame
-// grid.
+//   objective, src/retarget/anderson.h) cuts the number of sweeps several fold.
+// The objective never increases from one sweep to the next. The stopping rule is the
+// largest weight change of a symmetric sweep over all frames.
 #pragma once
 
 #include "gdpnet/common.h"
@@ -38,9 +39,13 @@ namespace gdpnet::retarget {
 
 struct SolveConfig {
   /// lambda: weight of sum_t ||w_t - w_{t-1}||^2 (>= 0; 0 solves every frame on its own).
+  /// The measures are fractions of the mouth width (a wide-open jaw moves lip_gap by about
+  /// 0.3), so 0.01 leaves a key that moves a measure by 0.1 or more free to follow speech
+  /// (smoothed over about a frame at 60 fps) and smooths the combinations of
+  /// keys that the measures hardly tell apart.
   double smoothness = 0.01;
   /// mu: weight of sum_t ||w_t||^2 (> 0): makes the optimum unique and keeps weights
-  /// small where the measures do not ask for them.
+  /// small where the measures do not ask for them (0.1% of a strong key's effect).
   double ridge = 1e-4;
   /// omega_m, one per measure (>= 0, not all 0); empty: all 1. A measure of weight 0 is
   /// ignored.
