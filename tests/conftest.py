@@ -10,6 +10,20 @@ if ROOT not in sys.path:
     sys.path.insert(0, ROOT)
 
 
+def write_tone_wav(path, seconds=1.0, rate=16000, pitch=180.0, wobble=3.0):
+    """A 16-bit mono WAV of an amplitude-modulated tone (a stand-in for speech); its path."""
+    import wave
+
+    t = np.arange(int(seconds * rate)) / rate
+    x = 0.3 * np.sin(2 * np.pi * pitch * t) * (1 + np.sin(2 * np.pi * wobble * t))
+    with wave.open(str(path), "wb") as w:
+        w.setnchannels(1)
+        w.setsampwidth(2)
+        w.setframerate(rate)
+        w.writeframes((np.clip(x, -1, 1) * 32767).astype("<i2").tobytes())
+    return str(path)
+
+
 def toy_data(frames_per_seq=80, sequences=4, n=30, d=6, seed=0):
     """A smooth hidden signal drives both the features and the displacements."""
     rng = np.random.default_rng(seed)

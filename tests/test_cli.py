@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import gdpnet
-from conftest import small_configs, synth_corpus, toy_data
+from conftest import small_configs, synth_corpus, toy_data, write_tone_wav
 from gdpnet import cli, console
 
 NAMES = ["alice", "bob"]
@@ -29,15 +29,8 @@ def _refused(capsys, command, *argv, match):
     assert err[0].startswith(f"gdpnet {command}: error: ") and match in err[0], err[0]
 
 
-def _write_wav(path, seconds=1.0, rate=16000):
-    t = np.arange(int(seconds * rate)) / rate
-    x = 0.3 * np.sin(2 * np.pi * 180 * t) * (1 + np.sin(2 * np.pi * 3 * t))
-    with wave.open(str(path), "wb") as w:
-        w.setnchannels(1)
-        w.setsampwidth(2)
-        w.setframerate(rate)
-        w.writeframes((np.clip(x, -1, 1) * 32767).astype("<i2").tobytes())
-    return str(path)
+def _write_wav(path, seconds=1.0):
+    return write_tone_wav(path, seconds=seconds)
 
 
 @pytest.fixture(scope="module")

@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 
 import gdpnet
-from conftest import ROOT, small_configs, toy_data
+from conftest import ROOT, small_configs, toy_data, write_tone_wav
 from gdpnet import bake, cli, ready
 
 SHIPPED = os.path.join(ROOT, "gdpnet", "models", "ready.safetensors")
@@ -36,15 +36,8 @@ def _script():
     return mod
 
 
-def _write_wav(path, seconds=1.2, rate=16000):
-    t = np.arange(int(seconds * rate)) / rate
-    x = 0.3 * np.sin(2 * np.pi * 170 * t) * (1 + np.sin(2 * np.pi * 4 * t))
-    with wave.open(str(path), "wb") as w:
-        w.setnchannels(1)
-        w.setsampwidth(2)
-        w.setframerate(rate)
-        w.writeframes((np.clip(x, -1, 1) * 32767).astype("<i2").tobytes())
-    return str(path)
+def _write_wav(path, seconds=1.2):
+    return write_tone_wav(path, seconds=seconds, pitch=170.0, wobble=4.0)
 
 
 @pytest.fixture
