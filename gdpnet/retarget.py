@@ -196,7 +196,11 @@ def head_frame(rest: np.ndarray, lips: Sequence[int], frame: str = "auto") -> tu
     lo, hi = p.min(0), p.max(0)
     centre, extent = (lo + hi) / 2, max(float(np.max(hi - lo)), 1e-12)
     lip = p[np.asarray(lips)].mean(0)
-    best = max(FRAMES, key=lambda k: (FRAMES[k] @ (lip - centre))[2] / extent)
+    ahead = {k: float((FRAMES[k] @ (lip - centre))[2] / extent) for k in FRAMES}
+    best = max(ahead, key=ahead.get)
+    if ahead[best] <= 0.12:  # a face: the lips stand 0.2-0.35 of the size in front of the centre
+        raise B.BakeError("the lips are not at the front of the head: turn the character to face -Y "
+                          "(Blender's front view, z up) or +Z with y up (FLAME's frame)")
     return best, FRAMES[best]
 
 

@@ -56,6 +56,9 @@ def test_head_frame_of_both_conventions():
     np.testing.assert_allclose(bl["vertices"] @ rot.T, ch["vertices"], atol=1e-6)
     with pytest.raises(B.BakeError, match="head frame"):
         R.head_frame(ch["vertices"], loop, "sideways")
+    backwards = ch["vertices"] * np.array([-1, 1, -1], np.float32)  # facing -z, y up
+    with pytest.raises(B.BakeError, match="not at the front"):
+        R.head_frame(backwards, loop)
 
 
 def _character(ch, **kw):
