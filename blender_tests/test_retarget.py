@@ -128,19 +128,21 @@ def check_character(ch, expect_target, target="auto"):
     basis = h.key_data(key.reference_key).reshape(-1, 3).astype(np.float64)
     driven = rec["driven"] or rec["keys"]
     deltas = {n: h.key_data(key.key_blocks[n]).reshape(-1, 3) - basis for n in driven}
-    static = {kb.name: kb for kb in key.key_blocks if kb != key.reference_key and kb.name not in driven}
+    static = [(kb, h.key_data(kb).reshape(-1, 3) - basis)
+              for kb in key.key_blocks if kb != key.reference_key and kb.name not in driven]
 
-    lm = nat.mouth_landmarks(*_head_frame(obj, plan))
+    to_head, rest_h, lips = _head_map(obj)
+    lm = nat.mouth_landmarks(rest_h, lips)
     gaps, worst, asym = [], 0.0, []
     for j in range(plan.num_frames):
         f = plan.start_frame + j
         w = weights_at(obj, rec, f)
         ev = h.evaluated(obj, f).astype(np.float64)
         want = basis + sum(w[n] * deltas[n] for n in driven)
-        for kb in static.values():  # the user's other keys at their evaluated values
-            want = want + kb.value * (h.key_data(kb).reshape(-1, 3) - basis)
+        for kb, d in static:  # the user's other keys at their evaluated values
+            want = want + kb.value * d
         worst = max(worst, float(np.abs(ev - want).max()))
-        m = nat.measure_displacements(lm, _to_head(obj, plan, ev - basis)[None])[0]
+        m = nat.measure_displacements(lm, np.ascontiguousarray(((ev - basis) @ to_head.T)[None], np.float32))[0]
         gaps.append(m[0])
         asym.append(m[nat.MEASURE_NAMES.index("corner_asymmetry")])
     h.check(worst <= h.TOL, f"{ch['name']}: evaluated mesh differs from basis + weighted keys by {worst:.2e} m")
@@ -173,19 +175,14 @@ def check_character(ch, expect_target, target="auto"):
     return r
 
 
-def _head_frame(obj, plan):
-    """(rest in the head frame, lips) of the object, as the plan measured it."""
+def _head_map(obj):
+    """(3x3 map into the head frame, rest in the head frame, lips) of the object, as the
+    plan measured it."""
     ch = baking.read_character(obj)
     lips, _ = retarget.find_lips(ch)
     m = retarget.to_head(ch, lips)
     rest_h = (np.asarray(ch.rest, np.float64) @ m.T).astype(np.float32)
-    return rest_h, [int(i) for i in lips]
-
-
-def _to_head(obj, plan, d):
-    ch = baking.read_character(obj)
-    lips, _ = retarget.find_lips(ch)
-    return np.ascontiguousarray(d @ retarget.to_head(ch, lips).T, np.float32)
+    return m, rest_h, [int(i) for i in lips]
 
 
 def test_arkit_head_keys():

@@ -148,16 +148,15 @@ def read_inputs(obj, *, model=None, audio=None, features=None, subject=None, sen
     check_object(obj)
     if mode not in WRITERS:
         raise core().BakeError(f"bake mode '{mode}' is not one of {', '.join(WRITERS)}")
-    target = resolve_target(obj, target, model)
+    target, character = resolve_target(obj, target, model)
     request = dict(model=model, audio=audio, features=features, subject=subject, sentence=sentence,
                    style=MEAN_STYLE if style is None else style, scene_fps=scene_fps(scene),
                    start_frame=scene.frame_start if start_frame is None else start_frame,
                    threads=threads)
-    character = None
     if target == "topology":
         request["mode"] = mode
     else:
-        character = read_character(obj)
+        character = character or read_character(obj)
         request.update(target=target, keys=keys, strength=strength, smoothing=smoothing,
                        symmetric=symmetric, model_head_mesh=model_head)
     return BakeInputs(object_name=obj.name, scene_name=scene.name, template=rest_shape(obj),
@@ -176,27 +175,29 @@ def own_keys(obj) -> list:
     return [kb.name for kb in key.key_blocks if kb != key.reference_key and not kb.name.startswith(prefix)]
 
 
-def resolve_target(obj, target, model) -> str:
-    """The bake target for "auto" (see read_inputs); checks a named one."""
+def resolve_target(obj, target, model):
+    """(target, character): the bake target for "auto" (see read_inputs), or a named one
+    checked; the character when choosing it read one (else None)."""
     if target not in TARGETS:
         raise core().BakeError(f"bake target '{target}' is not one of {', '.join(TARGETS)}")
     if target != "auto":
-        return target
+        return target, None
     m = core().load_model(model)
     n = len(obj.data.vertices)
     if n == m.num_vertices:
         try:  # the model's topology, unless the mesh has keys of a preset (ARKit, visemes)
             retargeting().match_keys(own_keys(obj), None)
-            return "keys"
+            return "keys", None
         except ValueError:
-            return "topology"
+            return "topology", None
+    character = read_character(obj)
     try:
-        retargeting().find_lips(read_character(obj))
+        retargeting().find_lips(character)
     except ValueError as exc:
         raise core().BakeError(
             f"the mesh has {n} vertices but the model expects {m.num_vertices} (its topology), and it "
             f"cannot be retargeted: {exc}") from None
-    return "keys" if own_keys(obj) else "rig"
+    return ("keys" if own_keys(obj) else "rig"), character
 
 
 def _key_co(kb, n):
