@@ -171,6 +171,41 @@ TEST(GradCheck, PositionVelocityLoss) {
   EXPECT_NEAR(l.velocity, vel / (P * N), 1e-14);
 }
 
+TEST(GradCheck, WeightedPositionVelocityLoss) {
+  const int P = 3, N = 4;
+  const int64_t M = 3 * N;
+  const Vec e = random_vector(size_t(2 * P * M), 43);
+  std::vector<float> w(static_cast<size_t>(M), 1.0f);
+  for (int64_t j = 0; j < M; ++j) w[size_t(j)] = j / 3 == 2 ? 8.0f : 1.0f;  // vertex 2 weighs 8
+  const double wp = 1.0, wv = 10.0;
+  auto loss = [&](const Vec& ee) {
+    Vec tmp = ee;
+    const ReconLoss l = recon_loss_forward_backward(P, M, N, wp, wv, tmp.data(), w.data());
+    return wp * l.position + wv * l.velocity;
+  };
+  Vec g = e;
+  const ReconLoss l = recon_loss_forward_backward(P, M, N, wp, wv, g.data(), w.data());
+  expect_gradient("weighted recon loss", numeric_check(loss, e, g));
+  double pos = 0, vel = 0;
+  for (int r = 0; r < 2 * P; ++r)
+    for (int64_t j = 0; j < M; ++j) pos += w[size_t(j)] * e[size_t(r * M + j)] * e[size_t(r * M + j)];
+  for (int p = 0; p < P; ++p)
+    for (int64_t j = 0; j < M; ++j) {
+      const double v = e[size_t((P + p) * M + j)] - e[size_t(p * M + j)];
+      vel += w[size_t(j)] * v * v;
+    }
+  EXPECT_NEAR(l.position, pos / (2 * P * N), 1e-13);
+  EXPECT_NEAR(l.velocity, vel / (P * N), 1e-13);
+  // Unit weights are the unweighted loss.
+  std::vector<float> ones(static_cast<size_t>(M), 1.0f);
+  Vec a = e, b = e;
+  const ReconLoss lu = recon_loss_forward_backward(P, M, N, wp, wv, a.data());
+  const ReconLoss lo = recon_loss_forward_backward(P, M, N, wp, wv, b.data(), ones.data());
+  EXPECT_DOUBLE_EQ(lu.position, lo.position);
+  EXPECT_DOUBLE_EQ(lu.velocity, lo.velocity);
+  EXPECT_EQ(a, b);
+}
+
 TEST(Huber, BothBranchesAndGradient) {
   const Vec r{0.2, -0.3, 2.5, -4.0}, rhat{0.0, 0.0, 0.0, 0.0};
   // 0.5*0.04 + 0.5*0.09 + (2.5 - 0.5) + (4.0 - 0.5) over 4 elements

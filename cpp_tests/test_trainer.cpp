@@ -371,3 +371,62 @@ TEST(Trainer, CheckpointKeepsTheEpsMode) {
   EXPECT_FALSE(legacy->train_config().adam_eps_relative);
   EXPECT_EQ(legacy->effective_adam_eps(), TrainConfig{}.adam_eps);
 }
+
+namespace {
+/// Mean squared training error of vertices [lo, hi) of a trained model on `d` (its first template).
+double vertex_error(const Trainer& t, const gdpnet::testing::ToyData& d, int lo, int hi) {
+  const Model m = t.model();
+  const int n = d.cfg.num_vertices;
+  double err = 0;
+  int64_t count = 0;
+  for (int64_t f = 0; f < d.frames; ++f) {
+    if (d.template_index[size_t(f)] != 0) continue;
+    std::vector<float> out(size_t(3 * n));
+    std::vector<float> one_style(size_t(d.cfg.num_identities), 0.0f);
+    one_style[size_t(d.identity[size_t(f)])] = 1.0f;
+    m.predict_vertices(1, d.features.data() + f * d.cfg.window * d.cfg.feature_dim, one_style.data(),
+                       d.templates.data(), out.data());
+    for (int i = 3 * lo; i < 3 * hi; ++i) {
+      const double e = double(out[size_t(i)]) - d.vertices[size_t(f * 3 * n + i)];
+      err += e * e;
+    }
+    ++count;
+  }
+  return err / double(count);
+}
+}  // namespace
+
+// lip_weight: the weighted vertices' errors count more, so training fits them better than
+// the same training without the weight; the weight survives the config's JSON.
+TEST(Trainer, LipWeightFitsTheWeightedVerticesBetter) {
+  ModelConfig mc = toy_config();
+  mc.num_coeffs = 1;  // one output direction for the toy's three motions: not everything fits
+  TrainConfig tc = quick_config(25);
+  apply_variant('a', mc, tc);
+  const auto data = make_toy_data(mc, 4, 100, 11);
+  const int lips = std::max(1, mc.num_vertices / 8);
+  Trainer plain(mc, tc, {"x", "y"});
+  TrainConfig weighted_tc = tc;
+  weighted_tc.lip_weight = 30.0f;
+  for (int v = 0; v < lips; ++v) weighted_tc.lip_vertices.push_back(v);
+  Trainer weighted(mc, weighted_tc, {"x", "y"});
+  plain.initialize(data.view());
+  weighted.initialize(data.view());
+  ASSERT_TRUE(plain.run(data.view()));
+  ASSERT_TRUE(weighted.run(data.view()));
+  const double e_plain = vertex_error(plain, data, 0, lips), e_weighted = vertex_error(weighted, data, 0, lips);
+  EXPECT_LT(e_weighted, 0.85 * e_plain) << "lip error with the weight " << e_weighted << ", without " << e_plain;
+
+  const TrainConfig back = train_config_from_json(train_config_to_json(weighted_tc), "t");
+  EXPECT_FLOAT_EQ(back.lip_weight, 30.0f);
+  EXPECT_EQ(back.lip_vertices, weighted_tc.lip_vertices);
+  TrainConfig bad = weighted_tc;
+  bad.lip_vertices = {mc.num_vertices};
+  EXPECT_THROW(Trainer(mc, bad, {"x", "y"}), InvalidArgument);
+  bad.lip_vertices.clear();
+  EXPECT_THROW(bad.validate(), InvalidArgument);
+  bad.lip_weight = -1.0f;
+  EXPECT_THROW(bad.validate(), InvalidArgument);
+  EXPECT_THROW(train_config_from_json(R"({"lip_weight": 2.0, "lip_vertices": [1, -3]})", "t"), FormatError);
+  EXPECT_THROW(train_config_from_json(R"({"lip_weight": 2.0, "lip_vertices": "lips"})", "t"), FormatError);
+}

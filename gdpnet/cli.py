@@ -3,8 +3,8 @@
 Every subcommand is one row of COMMANDS: its name, its help, the function that adds its
 arguments to its parser and the function that runs it (``run(args) -> int``). The small
 commands (features, synth, predict, speak, info) are written here; bench, check, train,
-eval and ablation live beside the code they drive (gdpnet.bench, gdpnet.check,
-gdpnet.experiment, gdpnet.ablation).
+eval, ablation, eval-real and align-real live beside the code they drive (gdpnet.bench,
+gdpnet.check, gdpnet.experiment, gdpnet.ablation, gdpnet.realspeech, gdpnet.alignment).
 
 Exit status, the same for every command:
 
@@ -28,7 +28,7 @@ import traceback
 from dataclasses import dataclass
 from typing import Callable, Optional
 
-from . import ablation, bake, bench, check, console, experiment, frontends, synth
+from . import ablation, alignment, bake, bench, check, console, experiment, frontends, realspeech, synth
 from ._native import Cancelled, demo_head, find_mouth_loop, read_mesh
 
 #: Exit statuses (see the module docstring).
@@ -98,6 +98,9 @@ def _synth_arguments(y) -> None:
     y.add_argument("--fps", type=float, default=60.0)
     y.add_argument("--no-cross-language", action="store_true",
                    help="skip OUT/cross_language (the test speakers reading German, French and Spanish)")
+    y.add_argument("--dry", action="store_true",
+                   help="read every sentence as the synthesiser does (no silence before and after, no pauses, "
+                        "breaths, room tone, vocal-tract, microphone or room variation; gdpnet/delivery.py)")
 
 
 def _run_synth(args) -> int:
@@ -119,7 +122,8 @@ def _run_synth(args) -> int:
 
     info = synth.generate(template, loop, args.out, subjects=args.subjects, sentences=args.sentences,
                           seed=args.seed, language=args.language, fps=args.fps,
-                          cross_language=not args.no_cross_language, faces=faces, progress=progress)
+                          cross_language=not args.no_cross_language, faces=faces, progress=progress,
+                          how=synth.delivery.DRY if args.dry else synth.delivery.Delivery())
     console.end_line()
     print(f"{args.out}: {len(info['speakers'])} speakers, {info['frames']} frames "
           f"in {time.perf_counter() - t0:.1f} s")
@@ -221,6 +225,15 @@ COMMANDS = (
             experiment.run_eval),
     Command("ablation", "train variants a-f and write the paper's Tables 1 and 2", ablation.add_arguments,
             ablation.run),
+    Command("eval-real", "how a model articulates on the real-speech clips of data/real (lips closed at "
+                         "M B P, open at open vowels, at rest in silence)", realspeech.add_arguments, realspeech.run,
+            "Predicts each clip with the model and reads the lip gap against its forced alignment: AUC and "
+            "contrast of open vowels vs bilabials, offset from rest in silences, and the contrast relative to "
+            "the same text spoken by espeak-ng (docs/real-speech.md)."),
+    Command("align-real", "forced phone alignment of the real-speech clips with pocketsphinx",
+            alignment.add_arguments, alignment.run,
+            "Writes data/real/alignments/<id>.json with PyPI's pocketsphinx 5 (bash scripts/real_speech_env.sh "
+            "makes an environment that has it; docs/real-speech.md)."),
     Command("speak", "synthesise a sentence with espeak-ng into a WAV file", _speak_arguments, _run_speak),
     Command("check", "check that this machine runs GDPnet (CPU, glibc, the native module, a small "
                      "prediction, audio and mesh I/O)", check.add_arguments, check.run),

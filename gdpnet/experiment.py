@@ -277,14 +277,28 @@ def add_train_arguments(t) -> None:
     t.add_argument("--augment", type=float, default=0.5,
                    help="probability that a training pair sees a noisy copy of its audio (gdpnet.augment; "
                         "default 0.5, 0 = off)")
+    t.add_argument("--lip-weight", type=float, default=1.0,
+                   help="weight of the lip vertices' errors in the position and velocity losses (default 1: "
+                        "every vertex alike, as the paper; the ready model uses 10, docs/evaluation.md)")
+    t.add_argument("--lips", help="FLAME_masks.json (or .pkl) whose 'lips' mask --lip-weight applies to "
+                                  "(default: the corpus's rig lip region)")
     t.add_argument("--augment-copies", type=int, default=AUGMENT_COPIES,
                    help=f"degraded renderings of every training sentence (default {AUGMENT_COPIES}; each "
                         "costs about 5 s and 210 MB at VOCASET size)")
 
 
-def spec_from_args(args, front_end: frontends.FrontEnd) -> training.TrainSpec:
-    """The TrainSpec of the train command's arguments."""
-    return training.TrainSpec(
+def spec_from_args(args, front_end: frontends.FrontEnd, ds: Optional[vocaset.VocaSet] = None) -> training.TrainSpec:
+    """The TrainSpec of the train command's arguments (``ds``: the data whose lip vertices
+    --lip-weight applies to)."""
+    options = {}
+    weight = float(getattr(args, "lip_weight", 1.0))
+    if not (np.isfinite(weight) and 0 < weight <= 1000):
+        raise ValueError(f"--lip-weight must be in (0, 1000], got {weight}")
+    if weight != 1.0 and not args.resume:
+        if ds is None:
+            raise ValueError("--lip-weight needs the data's lip vertices")
+        options = dict(lip_weight=weight, lip_vertices=[int(i) for i in lip_vertices(ds, args.lips)])
+    return training.TrainSpec(train_options=options,
         variant=args.variant, epochs=args.epochs, seed=args.seed, threads=args.threads,
         learning_rate=args.learning_rate or None, lambda1=args.lambda1, constraint=args.constraint,
         feature_type=front_end.name, augment_probability=args.augment, augment_copies=args.augment_copies,
@@ -314,7 +328,7 @@ def run_train(args) -> int:
     if not args.no_validation and ds.split_sentences("val"):
         val, _ = load_split(ds, "val", fe, args.cache)
     load_s = time.perf_counter() - t0
-    run_spec = spec_from_args(args, fe)
+    run_spec = spec_from_args(args, fe, ds)
     prepared = {"augment_s": 0.0, "geometry": {}}
 
     def prepare(tc: nat.TrainConfig) -> None:

@@ -4,25 +4,28 @@ Every sentence is spoken by espeak-ng (``gdpnet.synthesize``); its phoneme event
 the articulation track (``gdpnet.articulation_track``) and the mouth rig built on the
 speaker's own template (``gdpnet.MouthRig``), so sound and motion share one clock.
 Speakers differ in voice (variant, pitch, rate), identity shape (a smooth deformation
-of the template) and speaking style (articulation gains, timing). Deterministic from
-the seed. Files written (read back by ``gdpnet.vocaset.VocaSet``):
+of the template) and speaking style (articulation gains, timing). Each sentence is
+delivered as a recording would be (gdpnet.delivery): silence before and after, pauses
+between phrases with the mouth at rest, breaths, room tone, vocal-tract length,
+microphone and room. Deterministic from the seed. Files written (read back by ``gdpnet.vocaset.VocaSet``):
 
     data_verts.npy            (frames, N, 3) float32 (VOCASET's is float64; both are read)
     templates.pkl             subject -> (N, 3)
     raw_audio_fixed.pkl       subject -> sentence -> {'audio', 'sample_rate'}
     subj_seq_to_idx.pkl       subject -> sentence -> frame -> row of data_verts
-    corpus.json               split, lip vertices, mouth loop, speakers, texts
+    corpus.json               split, lip vertices, mouth loop, speakers, texts, the delivery
+                              settings and each sentence's delivery and phoneme timing
 """
 from __future__ import annotations
 
 import json
 import os
 import pickle
-from typing import Callable, Optional
+from typing import Callable, Optional, Sequence
 
 import numpy as np
 
-from . import vocaset
+from . import delivery, vocaset
 
 # Words chosen so that the generated sentences cover every English phoneme (including
 # /ʒ/ in "measure", /ð/ in "the", /θ/ in "thin", /ŋ/ in "song", /ɔɪ/ in "boy").
@@ -161,24 +164,34 @@ def _identity_shape(template: np.ndarray, rng: np.random.Generator, mouth_centre
     return out.astype(np.float32)
 
 
+def _speak_sentence(text: str, voice: dict, rng: np.random.Generator, how: delivery.Delivery) -> dict:
+    """One sentence read by ``voice`` and delivered as ``how`` says (gdpnet.delivery); its
+    speech (without the added silences) kept 3-5 s as VOCASET's sentences: a sentence read
+    faster or slower than that is read again at the rate that fits."""
+    whole = synthesize(text, **voice)
+    dur = len(whole["samples"]) / float(whole["sample_rate"])
+    if not MIN_SECONDS <= dur <= MAX_SECONDS and text.count(" ") >= 6:
+        target = min(max(dur, MIN_SECONDS + 0.2), MAX_SECONDS - 0.2)
+        voice = dict(voice, rate_wpm=int(np.clip(np.ceil(voice["rate_wpm"] * dur / target), 80, 450)))
+    return delivery.render(text, lambda phrase: synthesize(phrase, **voice), rng, how)
+
+
 def _write_corpus(out_dir: str, plan: list, templates: dict, loop: list, fps: float, info: dict,
-                  progress: Optional[Callable[[int, int], None]] = None, done: int = 0, total: int = 0) -> dict:
+                  progress: Optional[Callable[[int, int], None]] = None, done: int = 0, total: int = 0,
+                  how: delivery.Delivery = delivery.DRY, seed: Sequence[int] = (0,)) -> dict:
     """Speaks and animates every (name, key, text, voice, gains, offset) of ``plan`` and
-    writes VOCASET's file set plus corpus.json (``info`` completed with frames, lips, texts)."""
+    writes VOCASET's file set plus corpus.json (``info`` completed with frames, lips, texts).
+    Sentence i's delivery is drawn from numpy's generator seeded with (*seed, i)."""
     from . import _native as nat
 
     os.makedirs(out_dir, exist_ok=True)
     # First pass: audio and tracks (frame counts), then one memory-mapped data_verts.
-    rendered, frames_total = [], 0
-    for name, key, text, voice, gains, offset in plan:
-        utt = synthesize(text, **voice)
+    rendered, frames_total, deliveries = [], 0, {}
+    for i, (name, key, text, voice, gains, offset) in enumerate(plan):
+        utt = _speak_sentence(text, voice, np.random.default_rng([*seed, i]), how)
+        deliveries.setdefault(name, {})[key] = dict(utt.pop("delivery"),
+                                                    phonemes=[[p[0], p[1]] for p in utt["phonemes"]])
         dur = len(utt["samples"]) / utt["sample_rate"]
-        if not MIN_SECONDS <= dur <= MAX_SECONDS and text.count(" ") >= 6:
-            # keep sentences 3-5 s as VOCASET's: this one sentence is read faster or slower
-            target = min(max(dur, MIN_SECONDS + 0.2), MAX_SECONDS - 0.2)
-            rate = int(np.clip(np.ceil(voice["rate_wpm"] * dur / target), 80, 450))
-            utt = synthesize(text, **dict(voice, rate_wpm=rate))
-            dur = len(utt["samples"]) / utt["sample_rate"]
         track = nat.articulation_track(utt["phonemes"], dur, fps, gains=list(gains), timing_offset_s=offset)
         rendered.append((name, key, text, utt, track))
         frames_total += len(track)
@@ -208,7 +221,8 @@ def _write_corpus(out_dir: str, plan: list, templates: dict, loop: list, fps: fl
             pickle.dump(obj, f, protocol=2)
     first = next(iter(rigs.values()))
     info = dict(info, num_vertices=n, frames=int(frames_total),
-                lip_vertices=sorted(set(int(i) for i in first.lip_region)), mouth_loop=loop, texts=texts)
+                lip_vertices=sorted(set(int(i) for i in first.lip_region)), mouth_loop=loop, texts=texts,
+                delivery=delivery.describe(how), deliveries=deliveries)
     with open(os.path.join(out_dir, "corpus.json"), "w") as f:
         json.dump(info, f, indent=1, ensure_ascii=False)
     return info
@@ -216,7 +230,7 @@ def _write_corpus(out_dir: str, plan: list, templates: dict, loop: list, fps: fl
 
 def generate(template: np.ndarray, mouth_loop, out_dir: str, *, subjects: int = 12, sentences: int = 40,
              seed: int = 0, fps: float = 60.0, language: str = "en", cross_language: bool = True,
-             faces: Optional[np.ndarray] = None,
+             faces: Optional[np.ndarray] = None, how: delivery.Delivery = delivery.Delivery(),
              progress: Optional[Callable[[int, int], None]] = None) -> dict:
     """Writes the corpus to ``out_dir`` and returns the corpus.json content.
 
@@ -226,7 +240,11 @@ def generate(template: np.ndarray, mouth_loop, out_dir: str, *, subjects: int = 
     its corpus.json has "language": "cross" and a per-sentence "languages" map.
 
     With ``faces`` (the template's triangles), ``out_dir/template.ply`` holds the template
-    mesh: the topology the geometry autoencoder (MGCN) and the heat maps need."""
+    mesh: the topology the geometry autoencoder (MGCN) and the heat maps need.
+
+    ``how``: the delivery of every sentence (gdpnet.delivery: silence before and after,
+    pauses, breaths, room tone, vocal-tract length, microphone, room); delivery.DRY reads
+    each sentence as the synthesiser does, from its first sample to its last."""
     from . import _native as nat
 
     if subjects < 3:
@@ -271,7 +289,8 @@ def generate(template: np.ndarray, mouth_loop, out_dir: str, *, subjects: int = 
         os.makedirs(out_dir, exist_ok=True)
         nat.write_mesh(os.path.join(out_dir, TEMPLATE_MESH), template, np.ascontiguousarray(faces, np.int32))
     info = _write_corpus(out_dir, plan, templates, loop, fps,
-                         dict(base, language=language, split=split, speakers=speakers), progress, 0, total)
+                         dict(base, language=language, split=split, speakers=speakers), progress, 0, total,
+                         how=how, seed=(seed, 0))
     if cross_language:
         test_names = split["test"]
         langs = {name: {key: voice["language"] for n2, key, _, voice, _, _ in cross_plan if n2 == name}
@@ -281,5 +300,5 @@ def generate(template: np.ndarray, mouth_loop, out_dir: str, *, subjects: int = 
                       dict(base, language="cross", languages=langs,
                            split={"train": [], "val": [], "test": test_names},
                            speakers=[s for s in speakers if s["role"] == "test"]),
-                      progress, 2 * len(plan), total)
+                      progress, 2 * len(plan), total, how=how, seed=(seed, 1))
     return info

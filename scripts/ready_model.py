@@ -47,7 +47,7 @@ PROVENANCE_VERSION = 1
 #: that no result can depend on how many cores the building machine has.
 SETTINGS = {
     "variant": "f", "subjects": 12, "sentences": 20, "corpus_seed": 0, "cross_language": False,
-    "epochs": 10, "seed": 0, "threads": 2,
+    "epochs": 10, "seed": 0, "threads": 2, "lip_weight": 10.0,
 }
 #: Settings a trial run may change (the shipped model uses SETTINGS).
 TRIAL_OPTIONS = ("subjects", "sentences", "epochs")
@@ -73,8 +73,11 @@ def commands(settings: dict, work: str) -> list[tuple[str, list[str]]]:
                   "--epochs", str(settings["epochs"]), "--seed", str(settings["seed"]),
                   "--threads", str(settings["threads"]), "--mgcn", os.path.join(work, "mgcn.safetensors"),
                   "--report", os.path.join(work, "train.json")]
+    if settings.get("lip_weight", 1.0) != 1.0:
+        train += ["--lip-weight", str(settings["lip_weight"])]
     evaluate = py + ["eval", "--model", model, "--data", corpus, "--split", "test", "--baseline", "--json"]
-    return [("synth", synth), ("train", train), ("eval", evaluate)]
+    real = py + ["eval-real", "--model", model, "--clips", "all", "--json"]
+    return [("synth", synth), ("train", train), ("eval", evaluate), ("eval-real", real)]
 
 
 def _shown(argv: list[str], work: str) -> str:
@@ -89,22 +92,24 @@ def step_environment(settings: dict) -> dict:
 
 
 def run_steps(settings: dict, work: str) -> tuple[dict, dict, dict]:
-    """Runs the three commands in ``work``; returns (seconds per step, train report, eval result)."""
+    """Runs the commands in ``work``; returns (seconds per step, train report, eval results: the
+    synthetic test split's, and the real-speech check's under 'real')."""
     env = dict(os.environ, **step_environment(settings))
     env.pop("GDPNET_DEBUG", None)
     times, results = {}, {}
     for name, argv in commands(settings, work):
         say(f"{name}: {_shown(argv, work)}")
         t0 = time.perf_counter()
-        proc = subprocess.run(argv, env=env, cwd=ROOT, stdout=subprocess.PIPE if name == "eval" else None)
+        piped = name in ("eval", "eval-real")
+        proc = subprocess.run(argv, env=env, cwd=ROOT, stdout=subprocess.PIPE if piped else None)
         times[name] = round(time.perf_counter() - t0, 2)
         if proc.returncode != 0:
             raise RuntimeError(f"the {name} step failed (exit {proc.returncode}): {_shown(argv, work)}")
-        if name == "eval":
-            results["eval"] = json.loads(proc.stdout.decode().strip().splitlines()[-1])
+        if piped:
+            results[name] = json.loads(proc.stdout.decode().strip().splitlines()[-1])
     with open(os.path.join(work, "train.json")) as f:
         report = json.load(f)
-    return times, report, results["eval"]
+    return times, report, dict(results["eval"], real=results["eval-real"])
 
 
 # --- provenance ---------------------------------------------------------------------------
@@ -250,13 +255,22 @@ def provenance(settings: dict, work: str, model_path: str, times: dict, report: 
         "times_s": {"synth": times.get("synth"), "train_command": times.get("train"),
                     "training_loop": report.get("train_s"), "geometry_latents": round(geo.get("seconds", 0.0), 2),
                     "noise_augmentation": report.get("augment_s"), "eval": times.get("eval"),
+                    "eval_real": times.get("eval-real"),
                     "total": round(total_s, 2)},
         "training": _training_summary(report),
         "test": {"split": result.get("split"), "sentences": result.get("sentences"), "style": result.get("style"),
                  "lip_vertices": result.get("lip_vertices"), "mean": result.get("mean"),
                  "speakers": result.get("speakers"),
                  "baseline": (result.get("baseline") or {}).get("mean")},
+        "real_speech": _real_summary(result.get("real") or {}),
     }
+
+
+def _real_summary(real: dict) -> dict:
+    """The eval-real figures ready.json keeps: pooled per role and overall, per clip."""
+    return {"command": "python3 -m gdpnet eval-real --clips all --json", "lead_s": real.get("lead_s"),
+            "rest_gap_mm": real.get("rest_gap_mm"), "pooled": real.get("pooled"), "pooled_by_role": real.get("pooled_by_role"),
+            "clips": real.get("clips")}
 
 
 def build(out_dir: str, settings: dict, keep_work: bool = False) -> dict:

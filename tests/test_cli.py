@@ -61,7 +61,8 @@ def tiny(tmp_path_factory):
 
 def test_every_command_is_in_the_table(capsys):
     names = [c.name for c in cli.COMMANDS]
-    assert names == ["bench", "features", "synth", "predict", "train", "eval", "ablation", "speak", "check", "info"]
+    assert names == ["bench", "features", "synth", "predict", "train", "eval", "ablation", "eval-real", "align-real",
+                     "speak", "check", "info"]
     assert set(cli.build_parser().command_parsers) == set(names)
     rc, out, _ = _run(capsys, "--help")
     assert rc == 0 and all(n in out for n in names) and "exit status" in out

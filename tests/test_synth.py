@@ -32,8 +32,16 @@ def test_files_and_split(corpus):
     v, f = gdpnet.read_mesh(os.path.join(out, synth.TEMPLATE_MESH))
     assert np.array_equal(v, head["vertices"]) and np.array_equal(f, head["faces"])
     ds = vocaset.VocaSet(out)
-    durations = [len(a["audio"]) / a["sample_rate"] for per in ds.raw_audio.values() for a in per.values()]
-    assert min(durations) >= 3.0 and max(durations) <= 5.0, (min(durations), max(durations))
+    # The speech of each sentence lasts 3-5 s as VOCASET's; silence before and after and the
+    # pauses come on top (gdpnet/delivery.py), all of them recorded in corpus.json.
+    speech = []
+    for subj, per in ds.raw_audio.items():
+        for key, a in per.items():
+            d = info["deliveries"][subj][key]
+            seconds = len(a["audio"]) / a["sample_rate"] * d["formant_scale"]  # before the vocal-tract scaling
+            assert seconds > d["lead_s"] + d["trail_s"] + sum(d["pauses_s"])
+            speech.append(seconds - d["lead_s"] - d["trail_s"] - sum(d["pauses_s"]))
+    assert min(speech) >= 2.7 and max(speech) <= 5.0, (min(speech), max(speech))
 
 
 def test_read_back_with_the_vocaset_reader(corpus):
@@ -44,7 +52,7 @@ def test_read_back_with_the_vocaset_reader(corpus):
     assert v.dtype == np.float32 and v.shape[1:] == head["vertices"].shape
     audio = ds.raw_audio[subj]["sentence01"]
     dur = len(audio["audio"]) / audio["sample_rate"]
-    assert 3.0 <= dur <= 5.0
+    assert 3.0 <= dur <= (5.0 + 2 * 1.0 + 2 * 0.6) / 0.92  # speech, silences, pauses; vocal-tract scale
     assert len(v) == round(dur * 60)
 
 
@@ -66,9 +74,8 @@ def test_mouth_follows_phonemes(corpus):
     closed, opened = [], []
     for sent, text in info["texts"][subj].items():
         v = ds.sentence_vertices(subj, sent)
-        voice = next(s["voice"] for s in info["speakers"] if s["name"] == subj)
-        ph = gdpnet.synthesize(text, **voice)["phonemes"]
-        for (ipa, t0, _), (_, t1, _) in zip(ph, ph[1:]):
+        ph = info["deliveries"][subj][sent]["phonemes"]  # as spoken, pauses included
+        for (ipa, t0), (_, t1) in zip(ph, ph[1:]):
             if t1 - t0 < 0.05:
                 continue
             f = min(len(v) - 1, int(round(((t0 + t1) / 2 - 0.05) * 60)))

@@ -139,6 +139,8 @@ void bind_configs(py::module_& m) {
       .def_readwrite("checkpoint_every_steps", &TrainConfig::checkpoint_every_steps)
       .def_readwrite("augment_probability", &TrainConfig::augment_probability)
       .def_readwrite("augment_copies", &TrainConfig::augment_copies)
+      .def_readwrite("lip_weight", &TrainConfig::lip_weight)
+      .def_readwrite("lip_vertices", &TrainConfig::lip_vertices)
       .def("validate", &TrainConfig::validate)
       .def("to_json", [](const TrainConfig& c) { return train_config_to_json(c); })
       .def("__repr__", [](const TrainConfig& c) { return "TrainConfig(" + train_config_to_json(c) + ")"; });

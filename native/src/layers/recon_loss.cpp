@@ -6,7 +6,7 @@ namespace gdpnet::layers {
 
 template <typename T>
 ReconLoss recon_loss_forward_backward(int pairs, int64_t m, int num_vertices, double w_pos,
-                                      double w_vel, T* e) {
+                                      double w_vel, T* e, const float* weight) {
   const double n = double(num_vertices);
   const T gp = T(2.0 * w_pos / (2.0 * pairs * n));  // d(w_pos L_r)/dE = gp * E
   const T gv = T(2.0 * w_vel / (pairs * n));        // d(w_vel L_v)/dV = gv * V
@@ -28,10 +28,23 @@ ReconLoss recon_loss_forward_backward(int pairs, int64_t m, int num_vertices, do
       ep[j] = gp * a - gv * v;
       ec[j] = gp * c + gv * v;
     };
+    auto weighted = [&](int64_t j, int l) {  // the same with element j's weight
+      const T a = ep[j], c = ec[j], v = c - a, w = T(weight[j]);
+      sp[l] += double(w) * (double(a) * a + double(c) * c);
+      sv[l] += double(w) * double(v) * v;
+      ep[j] = w * (gp * a - gv * v);
+      ec[j] = w * (gp * c + gv * v);
+    };
     const int64_t body = m / kLanes * kLanes;
-    for (int64_t j0 = 0; j0 < body; j0 += kLanes)
-      for (int l = 0; l < kLanes; ++l) element(j0 + l, l);
-    for (int64_t j = body; j < m; ++j) element(j, 0);
+    if (weight) {
+      for (int64_t j0 = 0; j0 < body; j0 += kLanes)
+        for (int l = 0; l < kLanes; ++l) weighted(j0 + l, l);
+      for (int64_t j = body; j < m; ++j) weighted(j, 0);
+    } else {
+      for (int64_t j0 = 0; j0 < body; j0 += kLanes)
+        for (int l = 0; l < kLanes; ++l) element(j0 + l, l);
+      for (int64_t j = body; j < m; ++j) element(j, 0);
+    }
     double tp = 0, tv = 0;
     for (int l = 0; l < kLanes; ++l) {
       tp += sp[l];
@@ -50,7 +63,9 @@ ReconLoss recon_loss_forward_backward(int pairs, int64_t m, int num_vertices, do
   return out;
 }
 
-template ReconLoss recon_loss_forward_backward<float>(int, int64_t, int, double, double, float*);
-template ReconLoss recon_loss_forward_backward<double>(int, int64_t, int, double, double, double*);
+template ReconLoss recon_loss_forward_backward<float>(int, int64_t, int, double, double, float*,
+                                                     const float*);
+template ReconLoss recon_loss_forward_backward<double>(int, int64_t, int, double, double, double*,
+                                                      const float*);
 
 }  // namespace gdpnet::layers

@@ -64,6 +64,11 @@ void TrainConfig::validate() const {
   require(augment_probability >= 0 && augment_probability <= 1,
           "train config: augment_probability must be in [0, 1]");
   require(augment_copies >= 1 && augment_copies <= 255, "train config: augment_copies must be 1 to 255");
+  require(std::isfinite(lip_weight) && lip_weight > 0 && lip_weight <= 1000,
+          "train config: lip_weight must be in (0, 1000]");
+  require(lip_weight == 1.0f || !lip_vertices.empty(),
+          "train config: lip_weight is not 1 but lip_vertices is empty (which vertices are the lips?)");
+  for (int32_t v : lip_vertices) require(v >= 0, "train config: lip_vertices must be >= 0");
 }
 
 void apply_variant(char v, ModelConfig& m, TrainConfig& t) {

@@ -131,6 +131,8 @@ std::string train_config_to_json(const TrainConfig& c) {
   j["checkpoint_every_steps"] = c.checkpoint_every_steps;
   j["augment_probability"] = c.augment_probability;
   j["augment_copies"] = c.augment_copies;
+  j["lip_weight"] = c.lip_weight;
+  j["lip_vertices"] = c.lip_vertices;
   return j.dump();
 }
 
@@ -157,6 +159,18 @@ TrainConfig train_config_from_json(const std::string& text, const std::string& w
   field(j, "checkpoint_every_steps", c.checkpoint_every_steps, what, seen);
   field(j, "augment_probability", c.augment_probability, what, seen);  // absent in older files
   field(j, "augment_copies", c.augment_copies, what, seen);            // absent in older files (one copy)
+  field(j, "lip_weight", c.lip_weight, what, seen);                    // absent in older files (1)
+  seen.insert("lip_vertices");
+  if (auto it = j.find("lip_vertices"); it != j.end()) {
+    if (!it->is_array() || it->size() > 100000000)
+      throw FormatError(what + ": field 'lip_vertices' must be an array of vertex indices");
+    c.lip_vertices.clear();
+    for (const json& v : *it) {
+      if (!v.is_number_integer() || v.get<int64_t>() < 0 || v.get<int64_t>() > std::numeric_limits<int32_t>::max())
+        throw FormatError(what + ": lip_vertices must hold vertex indices (integers >= 0)");
+      c.lip_vertices.push_back(v.get<int32_t>());
+    }
+  }
   no_unknown(j, seen, what);
   try {
     c.constraint = parse_constraint(constraint);

@@ -261,7 +261,7 @@ LossTerms Network<T>::loss_and_grad(const T* P, const FeatureNorm& norm, const B
 
   LossTerms out;
   const ReconLoss rl = recon_loss_forward_backward(bt.pairs, M, c.num_vertices, 1.0, opt.lambda2,
-                                                   bt.residual);  // E := dL/dy_hat
+                                                   bt.residual, opt.element_weight);  // E := dL/dy_hat
   out.position = rl.position;
   out.velocity = rl.velocity;
 

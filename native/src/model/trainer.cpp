@@ -92,6 +92,14 @@ Trainer::Trainer(ModelConfig model, TrainConfig train, std::vector<std::string> 
   params_.assign(n, 0.f);
   grads_.assign(n, 0.f);
   adam_ = optim::Adam(n);
+  if (tc_.lip_weight != 1.0f) {
+    element_weight_.assign(size_t(3) * size_t(model.num_vertices), 1.0f);
+    for (int32_t v : tc_.lip_vertices) {
+      require(v < model.num_vertices, "train config: lip vertex " + std::to_string(v) + " is not below the " +
+                                          std::to_string(model.num_vertices) + " vertices");
+      for (int k = 0; k < 3; ++k) element_weight_[size_t(3) * size_t(v) + size_t(k)] = tc_.lip_weight;
+    }
+  }
 }
 
 Trainer::~Trainer() = default;
@@ -316,6 +324,7 @@ LossTerms Trainer::step(const TrainData& d, const int64_t* current, int P) {
   opt.lambda1 = tc_.lambda1;
   opt.lambda2 = tc_.lambda2;
   opt.huber_xi = tc_.huber_xi;
+  opt.element_weight = element_weight_.empty() ? nullptr : element_weight_.data();
   std::fill(grads_.begin(), grads_.end(), 0.f);
   const LossTerms terms = net_.loss_and_grad(params_.data(), norm_, batch, opt, s.act, grads_.data());
   if (!std::isfinite(terms.total))

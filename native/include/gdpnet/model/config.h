@@ -4,6 +4,7 @@
 #include <array>
 #include <cstdint>
 #include <string>
+#include <vector>
 
 namespace gdpnet {
 
@@ -72,6 +73,13 @@ struct TrainConfig {
   /// Degraded copies per sentence that the training data must hold
   /// (TrainData::augmented_copies); each augmented pair picks one uniformly.
   int augment_copies = 1;
+  /// Weight of the lip vertices' errors in L_r and L_v (1 = every vertex alike, as
+  /// docs/spec.md §4): each of `lip_vertices` counts lip_weight times, the normalisation
+  /// stays the vertex count. Beyond the paper: the lip gap is a difference of two small
+  /// regions, so an unweighted loss lets the lips stay half open at short closures
+  /// (docs/evaluation.md). Validation losses are unweighted. Absent in older files: 1.
+  float lip_weight = 1.0f;
+  std::vector<int32_t> lip_vertices;  ///< vertex indices that lip_weight applies to
   void validate() const;
 };
 

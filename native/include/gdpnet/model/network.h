@@ -81,6 +81,8 @@ struct Activations {
 struct LossOptions {
   Constraint constraint = Constraint::None;
   double lambda1 = 0.1, lambda2 = 10.0, huber_xi = 1.0;
+  /// (3N) weight of each output element in L_r and L_v, or null for all ones.
+  const float* element_weight = nullptr;
   /// HSIC bandwidths; <= 0 means the median heuristic of the batch (used in training).
   /// Gradient checks fix them, since the median moves under finite differences.
   double sigma_r = 0.0, sigma_rhat = 0.0;

@@ -116,6 +116,7 @@ class Trainer {
   FeatureNorm norm_;
   double data_scale_ = 1.0;
   AVec<float> params_, grads_;
+  std::vector<float> element_weight_;  // (3N) from lip_weight and lip_vertices; empty = all ones
   optim::Adam adam_;
   int epoch_ = 0;
   int64_t step_in_epoch_ = 0, global_step_ = 0;
