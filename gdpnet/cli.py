@@ -98,6 +98,9 @@ def _synth_arguments(y) -> None:
     y.add_argument("--fps", type=float, default=60.0)
     y.add_argument("--no-cross-language", action="store_true",
                    help="skip OUT/cross_language (the test speakers reading German, French and Spanish)")
+    y.add_argument("--engines", default=",".join(synth.ENGINES),
+                   help="comma-separated speech synthesisers of the speakers' voices (default: "
+                        f"{','.join(synth.ENGINES)}; gdpnet/voices.py, docs/voices.md)")
     y.add_argument("--dry", action="store_true",
                    help="read every sentence as the synthesiser does (no silence before and after, no pauses, "
                         "breaths, room tone, vocal-tract, microphone or room variation; gdpnet/delivery.py)")
@@ -123,7 +126,8 @@ def _run_synth(args) -> int:
     info = synth.generate(template, loop, args.out, subjects=args.subjects, sentences=args.sentences,
                           seed=args.seed, language=args.language, fps=args.fps,
                           cross_language=not args.no_cross_language, faces=faces, progress=progress,
-                          how=synth.delivery.DRY if args.dry else synth.delivery.Delivery())
+                          how=synth.delivery.DRY if args.dry else synth.delivery.Delivery(),
+                          engines=[e.strip() for e in args.engines.split(",") if e.strip()])
     console.end_line()
     print(f"{args.out}: {len(info['speakers'])} speakers, {info['frames']} frames "
           f"in {time.perf_counter() - t0:.1f} s")

@@ -44,8 +44,49 @@ _ENDINGS = ["while it was raining", "and then laughed loudly", "before going bac
             "because of the cold weather", "without saying a single word", "as the sun went down",
             "and everybody cheered", "although nobody knew why"]
 
-#: Default voices: espeak-ng variants, one per speaker (cycled beyond 12).
+#: espeak-ng variants, one per speaker (cycled beyond 12): the voices of an espeak-ng-only corpus.
 _VARIANTS = ["m1", "f1", "m2", "f2", "m3", "f3", "m4", "f4", "m5", "f5", "m6", "m7"]
+
+#: The synthesisers a corpus speaks with by default (gdpnet.voices).
+ENGINES = ("espeak-ng", "festival", "flite")
+
+#: The corpus's voices, one per speaker (cycled beyond 12), as (engine, voice; espeak-ng's
+#: voice is its variant). With the default 12 speakers the 8 training speakers are 3
+#: espeak-ng, 2 festival (the HTS voice slt, the diphone voice kal) and 3 flite voices (awb,
+#: slt, rms); validation espeak-ng f2 and festival ked; test espeak-ng m3 and flite kal16.
+#: Engines left out of ``engines`` drop their voices from the cycle.
+VOICES = [("espeak-ng", "m1"), ("festival", "cmu_us_slt_arctic_hts"), ("flite", "awb"), ("espeak-ng", "f1"),
+          ("festival", "kal_diphone"), ("flite", "slt"), ("espeak-ng", "m2"), ("flite", "rms"),
+          ("espeak-ng", "f2"), ("festival", "ked_diphone"), ("espeak-ng", "m3"), ("flite", "kal16")]
+
+
+def corpus_voices(engines: Sequence[str] = ENGINES, language: str = "en") -> list:
+    """The (engine, voice) cycle of a corpus speaking ``language`` with ``engines`` (festival
+    and flite speak English only); espeak-ng alone gives its 12 variants. ValueError for an
+    unknown engine; SpeechUnavailable for an engine this machine lacks."""
+    from . import voices
+
+    engines = tuple(dict.fromkeys(engines))
+    for e in engines:
+        if e not in ENGINES:
+            raise ValueError(f"unknown speech engine '{e}' (known: {', '.join(ENGINES)})")
+        if e != "espeak-ng" and not voices.available(e):
+            raise SpeechUnavailable(f"{e} is not installed: install it with 'bash scripts/setup.sh', or leave it "
+                                    f"out ('--engines espeak-ng')")
+    if language != "en":
+        engines = tuple(e for e in engines if e == "espeak-ng")
+    if not engines:
+        raise ValueError(f"no engine speaks '{language}': festival and flite speak English only; add espeak-ng")
+    if engines == ("espeak-ng",):
+        return [("espeak-ng", v) for v in _VARIANTS]
+    return [v for v in VOICES if v[0] in engines]
+
+
+def _voice_label(engine: str, voice: str) -> str:
+    """A speaker name's voice part: the espeak-ng variant, else engine and voice ("festival-kal")."""
+    if engine == "espeak-ng":
+        return voice
+    return f"{engine}-{voice.replace('cmu_us_', '').replace('_arctic_hts', '-hts').replace('_diphone', '')}"
 
 #: Cross-language test set: sentences per language, spoken by the test speakers' identities
 #: (their espeak-ng variant on that language's voice). The model never hears these languages
@@ -164,16 +205,74 @@ def _identity_shape(template: np.ndarray, rng: np.random.Generator, mouth_centre
     return out.astype(np.float32)
 
 
-def _speak_sentence(text: str, voice: dict, rng: np.random.Generator, how: delivery.Delivery) -> dict:
-    """One sentence read by ``voice`` and delivered as ``how`` says (gdpnet.delivery); its
-    speech (without the added silences) kept 3-5 s as VOCASET's sentences: a sentence read
-    faster or slower than that is read again at the rate that fits."""
-    whole = synthesize(text, **voice)
-    dur = len(whole["samples"]) / float(whole["sample_rate"])
+def speak_with(text: str, voice: dict) -> dict:
+    """``text`` spoken by a corpus voice: {'engine': 'espeak-ng', 'language', 'variant',
+    'rate_wpm', 'pitch'} (gdpnet.synthesize) or {'engine': 'festival' | 'flite', 'voice',
+    'rate', 'pitch'} (gdpnet.voices.synthesize: rate and pitch as factors)."""
+    engine = voice.get("engine", "espeak-ng")
+    if engine == "espeak-ng":
+        return synthesize(text, **{k: v for k, v in voice.items() if k != "engine"})
+    from . import voices
+
+    return voices.synthesize(text, engine, voice["voice"], rate=voice["rate"], pitch=voice["pitch"])
+
+
+def _at_rate(voice: dict, factor: float) -> dict:
+    """``voice`` speaking ``factor`` times faster."""
+    if voice.get("engine", "espeak-ng") == "espeak-ng":
+        return dict(voice, rate_wpm=int(np.clip(np.ceil(voice["rate_wpm"] * factor), 80, 450)))
+    return dict(voice, rate=round(float(np.clip(voice["rate"] * factor, 0.5, 2.0)), 4))
+
+
+def _speech_seconds(utt: dict) -> float:
+    """An utterance's speech: its length (before the vocal-tract scaling) without the silences
+    and pauses its delivery added."""
+    d = utt["delivery"]
+    return len(utt["samples"]) / utt["sample_rate"] * d["formant_scale"] - d["lead_s"] - d["trail_s"] - sum(d["pauses_s"])
+
+
+def _speak_sentence(text: str, voice: dict, seed: Sequence[int], how: delivery.Delivery,
+                    cache: Optional[dict] = None) -> dict:
+    """One sentence read by ``voice`` and delivered as ``how`` says (gdpnet.delivery, drawn
+    from numpy's generator seeded with ``seed``); its speech (without the added silences)
+    kept 3-5 s as VOCASET's sentences: a sentence read faster or slower than that is read
+    again at the rate that fits. ``cache``: phrase -> utterance already spoken by ``voice``."""
+    cache = cache or {}
+
+    def speak(v):
+        return lambda phrase: cache[phrase] if v is voice and phrase in cache else speak_with(phrase, v)
+
+    utt = delivery.render(text, speak(voice), np.random.default_rng(list(seed)), how)
+    dur = _speech_seconds(utt)
     if not MIN_SECONDS <= dur <= MAX_SECONDS and text.count(" ") >= 6:
         target = min(max(dur, MIN_SECONDS + 0.2), MAX_SECONDS - 0.2)
-        voice = dict(voice, rate_wpm=int(np.clip(np.ceil(voice["rate_wpm"] * dur / target), 80, 450)))
-    return delivery.render(text, lambda phrase: synthesize(phrase, **voice), rng, how)
+        faster = _at_rate(voice, dur / target)
+        utt = delivery.render(text, speak(faster), np.random.default_rng(list(seed)), how)
+    return utt
+
+
+def _spoken_phrases(plan: list, how: delivery.Delivery, seed: Sequence[int]) -> dict:
+    """{plan index: {phrase: utterance}} for the plan's festival and flite voices, each voice's
+    phrases spoken in one batch (gdpnet.voices.synthesize_many: festival loads a voice once
+    per batch, not once per phrase); espeak-ng speaks each phrase when it is needed."""
+    from . import voices
+
+    wanted: dict = {}
+    for i, (_, _, text, voice, _, _) in enumerate(plan):
+        if voice.get("engine", "espeak-ng") != "espeak-ng":
+            key = json.dumps(voice, sort_keys=True)
+            for phrase in delivery.phrases(text, np.random.default_rng([*seed, i]), how):
+                wanted.setdefault(key, {}).setdefault(phrase, []).append(i)
+    out: dict = {}
+    for key, phrases in wanted.items():
+        voice = json.loads(key)
+        texts = list(phrases)
+        utts = voices.synthesize_many(texts, voice["engine"], voice["voice"], rate=voice["rate"],
+                                      pitch=voice["pitch"], workers=2)
+        for phrase, utt in zip(texts, utts):
+            for i in phrases[phrase]:
+                out.setdefault(i, {})[phrase] = utt
+    return out
 
 
 def _write_corpus(out_dir: str, plan: list, templates: dict, loop: list, fps: float, info: dict,
@@ -187,8 +286,9 @@ def _write_corpus(out_dir: str, plan: list, templates: dict, loop: list, fps: fl
     os.makedirs(out_dir, exist_ok=True)
     # First pass: audio and tracks (frame counts), then one memory-mapped data_verts.
     rendered, frames_total, deliveries = [], 0, {}
+    spoken = _spoken_phrases(plan, how, seed)
     for i, (name, key, text, voice, gains, offset) in enumerate(plan):
-        utt = _speak_sentence(text, voice, np.random.default_rng([*seed, i]), how)
+        utt = _speak_sentence(text, voice, (*seed, i), how, spoken.get(i))
         deliveries.setdefault(name, {})[key] = dict(utt.pop("delivery"),
                                                     phonemes=[[p[0], p[1]] for p in utt["phonemes"]])
         dur = len(utt["samples"]) / utt["sample_rate"]
@@ -231,6 +331,7 @@ def _write_corpus(out_dir: str, plan: list, templates: dict, loop: list, fps: fl
 def generate(template: np.ndarray, mouth_loop, out_dir: str, *, subjects: int = 12, sentences: int = 40,
              seed: int = 0, fps: float = 60.0, language: str = "en", cross_language: bool = True,
              faces: Optional[np.ndarray] = None, how: delivery.Delivery = delivery.Delivery(),
+             engines: Sequence[str] = ENGINES,
              progress: Optional[Callable[[int, int], None]] = None) -> dict:
     """Writes the corpus to ``out_dir`` and returns the corpus.json content.
 
@@ -244,7 +345,11 @@ def generate(template: np.ndarray, mouth_loop, out_dir: str, *, subjects: int = 
 
     ``how``: the delivery of every sentence (gdpnet.delivery: silence before and after,
     pauses, breaths, room tone, vocal-tract length, microphone, room); delivery.DRY reads
-    each sentence as the synthesiser does, from its first sample to its last."""
+    each sentence as the synthesiser does, from its first sample to its last.
+
+    ``engines``: the synthesisers the speakers' voices come from (``VOICES``,
+    ``corpus_voices``); the cross-language test set is spoken by espeak-ng (the test
+    speakers' espeak-ng variant) whatever their English voice."""
     from . import _native as nat
 
     if subjects < 3:
@@ -256,7 +361,8 @@ def generate(template: np.ndarray, mouth_loop, out_dir: str, *, subjects: int = 
     rng = np.random.default_rng(seed)
     n_val = n_test = max(1, subjects // 6)
     n_train = subjects - n_val - n_test
-    names = [f"Synth_{i:02d}_{_VARIANTS[i % len(_VARIANTS)]}" for i in range(subjects)]
+    cycle = corpus_voices(engines, language)
+    names = [f"Synth_{i:02d}_{_voice_label(*cycle[i % len(cycle)])}" for i in range(subjects)]
     roles = ["train"] * n_train + ["val"] * n_val + ["test"] * n_test
     half = max(1, sentences // 2)
     train_texts = _sentence_pool(rng, sentences, set(), cover=True)
@@ -264,8 +370,14 @@ def generate(template: np.ndarray, mouth_loop, out_dir: str, *, subjects: int = 
     mouth_centre = template[loop].mean(0)
     speakers, templates, plan, cross_plan = [], {}, [], []
     for si, name in enumerate(names):
-        voice = dict(language=language, variant=_VARIANTS[si % len(_VARIANTS)],
-                     rate_wpm=int(rng.integers(145, 185)), pitch=int(rng.integers(30, 71)))
+        rate_wpm, pitch = int(rng.integers(145, 185)), int(rng.integers(30, 71))
+        espeak = dict(language=language, variant=_VARIANTS[si % len(_VARIANTS)], rate_wpm=rate_wpm, pitch=pitch)
+        engine, which = cycle[si % len(cycle)]
+        if engine == "espeak-ng":
+            voice = dict(espeak, variant=which)
+        else:  # the same draws as factors: rate 0.88-1.12, pitch 0.8-1.2
+            voice = dict(engine=engine, voice=which, rate=round(rate_wpm / 165.0, 4),
+                         pitch=round(0.8 + 0.4 * (pitch - 30) / 40.0, 4))
         gains = np.clip(rng.normal(1.0, 0.12, 6), 0.7, 1.3).astype(np.float32)
         offset = float(rng.uniform(-0.015, 0.015))
         templates[name] = _identity_shape(template, rng, mouth_centre)
@@ -281,7 +393,8 @@ def generate(template: np.ndarray, mouth_loop, out_dir: str, *, subjects: int = 
             for lang, lines in CROSS_LANGUAGES.items():
                 for text in lines:
                     sid += 1
-                    cross_plan.append((name, vocaset.sentence_key(sid), text, dict(voice, language=lang), gains, offset))
+                    cross = dict(voice, language=lang) if engine == "espeak-ng" else dict(espeak, language=lang)
+                    cross_plan.append((name, vocaset.sentence_key(sid), text, cross, gains, offset))
     split = {r: [s["name"] for s in speakers if s["role"] == r] for r in ("train", "val", "test")}
     total = 2 * (len(plan) + (len(cross_plan) if cross_language else 0))
     base = {"format": "gdpnet-synthetic-corpus", "version": 1, "seed": seed, "fps": fps}

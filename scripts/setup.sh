@@ -7,6 +7,7 @@ PKGS=(
   libeigen3-dev libopenmesh-dev libgtest-dev nlohmann-json3-dev
   pybind11-dev python3-dev python3-numpy python3-pytest python3-setuptools python3-pip
   libsndfile1-dev libsoxr-dev libespeak-ng-dev espeak-ng-data ffmpeg
+  festival festlex-cmu festlex-poslex festvox-kallpc16k festvox-kdlpc16k festvox-us-slt-hts flite
   blender python3-matplotlib xvfb xauth
 )
 missing=()

@@ -114,3 +114,28 @@ def test_corpus_records_each_sentences_delivery(tmp_path):
     for name, sentences in info["deliveries"].items():
         for key, rec in sentences.items():
             assert 0.2 <= rec["lead_s"] <= 1.0 and rec["phrases"] >= 1
+
+
+def test_corpus_voices_from_the_engines():
+    cycle = synth.corpus_voices()
+    assert {e for e, _ in cycle} == set(synth.ENGINES)
+    assert synth.corpus_voices(["espeak-ng"]) == [("espeak-ng", v) for v in synth._VARIANTS]
+    assert {e for e, _ in synth.corpus_voices(language="de")} == {"espeak-ng"}
+    with pytest.raises(ValueError, match="unknown speech engine 'sapi'"):
+        synth.corpus_voices(["espeak-ng", "sapi"])
+    with pytest.raises(ValueError, match="English only"):
+        synth.corpus_voices(["flite"], language="fr")
+
+
+def test_every_engine_speaks_a_delivered_sentence_whose_mouth_rests_in_silence():
+    for engine, voice in [("festival", "kal_diphone"), ("flite", "slt")]:
+        v = dict(engine=engine, voice=voice, rate=1.0, pitch=1.0)
+        u = synth._speak_sentence(TEXT, v, (0, 1), delivery.Delivery(formant_scale=(1, 1)))
+        sr, x, ph = u["sample_rate"], u["samples"], u["phonemes"]
+        assert 2.7 <= synth._speech_seconds(u) <= 5.0, engine
+        first = next(p[1] for p in ph if p[0] != "_")
+        # the first phone after the added silence (festival keeps a short lead-in of its own)
+        assert u["delivery"]["lead_s"] - 0.03 <= first <= u["delivery"]["lead_s"] + 0.15, engine
+        track = nat.articulation_track(ph, len(x) / sr, 60.0)
+        assert np.abs(track[: max(1, int((first - 0.2) * 60))]).max() == 0, engine
+        assert track[:, 4].max() > 0.8, f"{engine}: the bilabials of 'boy', 'blue', 'map' close the lips"
