@@ -34,11 +34,19 @@ from gdpnet import _native as nat  # noqa: E402
 from gdpnet import vocaset  # noqa: E402
 
 
-def rerender(info, subject, text, frames):
-    """The speaker's utterance as the corpus made it: the same voice at the rate that gives
-    ``frames`` frames (the corpus re-reads sentences outside 3-5 s at another rate)."""
+def rerender(info, subject, sentence, frames):
+    """The speaker's utterance as the corpus made it: the phoneme timing corpus.json records
+    (with the sentence's duration), or, for a corpus that does not record it, the same
+    espeak-ng voice at the rate that gives ``frames`` frames (the corpus re-reads sentences
+    outside 3-5 s at another rate)."""
+    recorded = ((info.get("deliveries") or {}).get(subject) or {}).get(sentence)
+    if recorded and "phonemes" in recorded:
+        return {"phonemes": [(p[0], float(p[1]), False) for p in recorded["phonemes"]]}, frames / float(info["fps"])
+    text = info["texts"][subject][sentence]
     spk = next(s for s in info["speakers"] if s["name"] == subject)
     voice = spk["voice"]
+    if voice.get("engine", "espeak-ng") != "espeak-ng":
+        raise ValueError(f"{subject}: a {voice['engine']} voice and no recorded phoneme timing")
     for rate in [voice["rate_wpm"]] + list(range(80, 451)):
         utt = nat.synthesize(text, **dict(voice, rate_wpm=rate))
         dur = len(utt["samples"]) / utt["sample_rate"]
@@ -69,7 +77,7 @@ def main(argv=None):
     sums, frames, train_rigs = {}, 0, None
     for subj, sent in ds.available(args.split):
         gt = ds.sentence_vertices(subj, sent)
-        utt, dur = rerender(info, subj, info["texts"][subj][sent], len(gt))
+        utt, dur = rerender(info, subj, sent, len(gt))
         rig = nat.MouthRig(ds.templates[subj], info["mouth_loop"])
         if train_rigs is None:
             train_rigs = [(nat.MouthRig(ds.templates[s["name"]], info["mouth_loop"]), ds.templates[s["name"]])
