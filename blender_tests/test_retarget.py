@@ -152,6 +152,12 @@ def check_character(ch, expect_target, target="auto"):
     h.check(r >= 0.95, f"{ch['name']}: lip-gap correlation with the model {r:.3f} < 0.95")
     lo, span = gaps.min(), np.ptp(gaps)
     mlo, mspan = model_gap.min(), np.ptp(model_gap)
+    bil = [(gaps[f - 1] - lo) / span for f in frames_of(BILABIAL)]
+    mbil = [(model_gap[f - 1] - mlo) / mspan for f in frames_of(BILABIAL)]
+    opn = [(gaps[f - 1] - lo) / span for f in frames_of(OPEN)]
+    print(f"{ch['name']}: {len(plan.keys)} keys, lip-gap r {r:.3f}; the character's gap at the {len(bil)} "
+          f"bilabials {min(bil):.0%}-{max(bil):.0%} of its range (the model's {min(mbil):.0%}-{max(mbil):.0%}, "
+          f"{sum(b <= 0.15 for b in bil)} within 15%), at the {len(opn)} open vowels {min(opn):.0%}-{max(opn):.0%}")
     for f in frames_of(BILABIAL):
         rel, mrel = (gaps[f - 1] - lo) / span, (model_gap[f - 1] - mlo) / mspan
         # the closures the model makes survive: the character's gap there, in its range, is

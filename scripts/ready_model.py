@@ -52,7 +52,8 @@ SETTINGS = {
 #: Settings a trial run may change (the shipped model uses SETTINGS).
 TRIAL_OPTIONS = ("subjects", "sentences", "epochs")
 #: Debian packages whose versions shape the corpus or the build.
-PACKAGES = ("libespeak-ng1", "espeak-ng-data", "libsndfile1", "libopenmesh-dev", "libeigen3-dev")
+PACKAGES = ("libespeak-ng1", "espeak-ng-data", "festival", "festlex-cmu", "festlex-poslex", "festvox-kallpc16k",
+            "festvox-kdlpc16k", "festvox-us-slt-hts", "flite", "libsndfile1", "libopenmesh-dev", "libeigen3-dev")
 
 
 def say(text: str) -> None:
@@ -248,7 +249,8 @@ def provenance(settings: dict, work: str, model_path: str, times: dict, report: 
         "commands": [_shown(argv, work) for _, argv in commands(settings, work)],
         "commands_run": "in order, from the repository root, in the environment above; $WORK is a temporary folder",
         "source": source_revision(),
-        "data": {"head": demo_head_record(), "speech": "espeak-ng voices synthesised by gdpnet synth",
+        "data": {"head": demo_head_record(), "speech": "espeak-ng, festival and flite voices synthesised by gdpnet synth, each sentence "
+                           "delivered with silences, pauses, breaths and room (gdpnet/delivery.py)",
                  "voices": _corpus_voices(work),
                  "flame_data": "none: no FLAME or VOCASET file is read by the build"},
         "tools": tool_versions(),

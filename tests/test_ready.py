@@ -173,15 +173,18 @@ def test_provenance_matches_the_model_file():
     script = _script()
     assert record["settings"] == script.SETTINGS and record["shipped_settings"] is True
     commands = record["commands"]
-    assert [c.split()[3] for c in commands] == ["synth", "train", "eval"], commands
+    assert [c.split()[3] for c in commands] == ["synth", "train", "eval", "eval-real"], commands
     for flag in ("--demo-head", "--no-cross-language", "--subjects 12", "--sentences 20", "--seed 0"):
         assert flag in commands[0]
-    for flag in ("--variant f", "--epochs 10", "--seed 0", "--threads 2"):
+    for flag in ("--variant f", "--epochs 10", "--seed 0", "--threads 2",
+                 f"--lip-weight {record['settings']['lip_weight']}"):
         assert flag in commands[1]
+
     assert "--split test --baseline" in commands[2]
     training = json.loads(gdpnet.Model.load(path).metadata["training"])
     assert training["epochs"] == record["settings"]["epochs"] == len(record["training"]["history"])
     assert training["seed"] == record["settings"]["seed"]
+    assert training.get("lip_weight", 1.0) == record["settings"]["lip_weight"]
     head = gdpnet.demo_head()
     assert record["data"]["head"]["vertices"] == len(head["vertices"]) == gdpnet.Model.load(path).num_vertices
     assert record["data"]["flame_data"].startswith("none")
@@ -190,6 +193,10 @@ def test_provenance_matches_the_model_file():
     for figures in (mean, baseline):
         assert math.isfinite(figures["mve_mm"]) and figures["mve_mm"] > 0 and figures["lve_mm"] > 0
     assert record["times_s"]["total"] > 0 and record["times_s"]["training_loop"] > 0
+    real = record["real_speech"]
+    assert real["pooled"]["clips"] == 11 and set(real["pooled_by_role"]) == {"tuning", "reporting"}
+    for figures in [real["pooled"], *real["pooled_by_role"].values()]:
+        assert math.isfinite(figures["silence_offset_mm"]) and math.isfinite(figures["contrast_mm"])
 
 
 # --- the model in the packages ------------------------------------------------------------

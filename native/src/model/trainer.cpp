@@ -455,6 +455,10 @@ Model Trainer::model() const {
   json summary{{"constraint", constraint_name(tc_.constraint)}, {"epochs", epoch_},
                {"global_step", global_step_}, {"seed", tc_.seed},
                {"adam_eps_effective", effective_adam_eps()}};
+  if (tc_.lip_weight != 1.0f) {  // recorded only where training left the paper's loss
+    summary["lip_weight"] = tc_.lip_weight;
+    summary["lip_vertices"] = tc_.lip_vertices.size();
+  }
   if (!history_.empty()) {
     // No wall-clock time in the model file: the same data, configs and seed give the
     // same bytes. The epochs' seconds stay in history (the training report).
