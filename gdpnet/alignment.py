@@ -34,7 +34,7 @@ import wave
 from dataclasses import dataclass, field
 from typing import List, Sequence, Tuple
 
-from . import console, realclips
+from . import console, jsonfile, realclips
 
 __all__ = ["Alignment", "AlignmentError", "AlignerUnavailable", "PIN", "SILENCE_WORDS", "is_silence",
            "read_alignment", "write_alignment", "align_clip", "read_pocketsphinx_phones",
@@ -158,11 +158,7 @@ def read_alignment(path: str) -> Alignment:
     if not os.path.isfile(path):
         raise AlignmentError(f"{path}: no alignment file there (write it with 'python3 -m gdpnet align-real', "
                              "docs/real-speech.md)")
-    try:
-        with open(path, encoding="utf-8") as f:
-            doc = json.load(f)
-    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise AlignmentError(f"{path}: not valid JSON ({exc})") from None
+    doc = jsonfile.read_json(path, "valid JSON", AlignmentError)
     try:
         return _parse(doc)
     except ValueError as exc:

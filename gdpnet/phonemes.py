@@ -38,6 +38,8 @@ import os
 from dataclasses import dataclass
 from typing import Iterable, Mapping, Optional, Sequence
 
+from . import jsonfile
+
 
 @dataclass(frozen=True)
 class PhonemeClass:
@@ -317,11 +319,7 @@ def read_phonemes(path: str) -> dict:
     "stressed"}]} (ValueError naming the problem for a file of another form)."""
     if not os.path.isfile(path):
         raise FileNotFoundError(f"phoneme file {path} does not exist")
-    try:
-        with open(path, encoding="utf-8") as f:
-            doc = json.load(f)
-    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise ValueError(f"{path} is not a JSON phoneme file ({exc})") from None
+    doc = jsonfile.read_json(path, "a JSON phoneme file")
     if not isinstance(doc, dict) or not isinstance(doc.get("phonemes"), list):
         raise ValueError(f"{path}: a phoneme file is an object with a 'phonemes' list")
     try:

@@ -18,12 +18,13 @@ Plain Python and NumPy: no native calls.
 """
 from __future__ import annotations
 
-import json
 import os
 import re
 import wave
 from dataclasses import dataclass, field
 from typing import List, Optional
+
+from . import jsonfile
 
 __all__ = ["DATA_DIR", "MANIFEST", "ALIGNMENTS", "ROLES", "SELECTIONS", "SAMPLE_RATE", "Clip",
            "load_manifest", "select_clips", "check_wav", "words_of"]
@@ -112,11 +113,7 @@ def load_manifest(folder: Optional[str] = None) -> List[Clip]:
     path = os.path.join(folder, MANIFEST)
     if not os.path.isfile(path):
         raise ValueError(f"{path}: no real-speech manifest there (docs/real-speech.md)")
-    try:
-        with open(path, encoding="utf-8") as f:
-            doc = json.load(f)
-    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise ValueError(f"{path}: not valid JSON ({exc})") from None
+    doc = jsonfile.read_json(path, "valid JSON")
     if not isinstance(doc, dict) or not isinstance(doc.get("clips"), list) or not doc["clips"]:
         raise ValueError(f"{path}: a manifest is an object with a non-empty 'clips' list")
     clips = [_clip(e, k, folder, path) for k, e in enumerate(doc["clips"])]

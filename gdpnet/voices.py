@@ -751,3 +751,19 @@ def honours_pitch(engine: str, voice: Optional[str] = None) -> bool:
     if not available(engine):
         raise EngineUnavailable(f"{engine} is not installed here (bash scripts/setup.sh installs it)")
     return _honours(engine, _resolve_voice(engine, voice))
+
+
+def event_spans(utt: dict) -> list[tuple[str, float, float]]:
+    """(ipa, start, end) of every phoneme event of an utterance: an event lasts until the
+    next one starts, the last one until the audio ends."""
+    ph, dur = utt["phonemes"], len(utt["samples"]) / utt["sample_rate"]
+    return [(p[0], p[1], ph[i + 1][1] if i + 1 < len(ph) else dur) for i, p in enumerate(ph)]
+
+
+def interval_power_db(utt: dict, intervals, trim: float = 0.01) -> float:
+    """Mean power (dB) of an utterance's samples inside ``intervals`` [(start, end) s], each
+    trimmed by ``trim`` s at both ends; NaN when no interval is long enough to measure."""
+    x, sr = np.asarray(utt["samples"], np.float64), utt["sample_rate"]
+    parts = [x[int((a + trim) * sr):int((b - trim) * sr)] for a, b in intervals if b - a > 2 * trim + 0.01]
+    parts = [q for q in parts if q.size]
+    return 10 * math.log10(np.mean(np.concatenate(parts) ** 2) + 1e-12) if parts else float("nan")

@@ -49,18 +49,6 @@ def frame_db(x: np.ndarray, sr: int, hop_s=0.005, win_s=0.02) -> tuple[np.ndarra
     return 10 * np.log10(np.maximum(c[st + win] - c[st], 0) / win + 1e-12), hop / sr
 
 
-def spans(utt):
-    ph, dur = utt["phonemes"], len(utt["samples"]) / utt["sample_rate"]
-    return [(p, s, ph[i + 1][1] if i + 1 < len(ph) else dur) for i, (p, s, _) in enumerate(ph)]
-
-
-def power_db(utt, intervals, trim=0.01):
-    x, sr = np.asarray(utt["samples"], np.float64), utt["sample_rate"]
-    parts = [x[int((a + trim) * sr):int((b - trim) * sr)] for a, b in intervals if b - a > 2 * trim + 0.01]
-    parts = [q for q in parts if q.size]
-    return 10 * math.log10(np.mean(np.concatenate(parts) ** 2) + 1e-12) if parts else float("nan")
-
-
 def f0(x: np.ndarray, sr: int, lo=60.0, hi=400.0) -> float:
     n, hop = int(0.04 * sr), int(0.01 * sr)
     db, _ = frame_db(x, sr, 0.01, 0.04)
@@ -95,13 +83,13 @@ def measure(engine: str, voice: str, texts: list[str], workers: int) -> dict:
         batched[w] = (time.perf_counter() - t0) / len(texts)
     pause, vowel, shifted, onsets, rate_ratio = [], [], [], [], []
     for t, u in zip(texts, utts):
-        sp, sr = spans(u), u["sample_rate"]
+        sp, sr = voices.event_spans(u), u["sample_rate"]
         dur = len(u["samples"]) / sr
         ps = [(a, b) for p, a, b in sp if p == "_"]
         vs = [(a, b) for p, a, b in sp if phonemes.split_segments(p)[0] in VOWELS]
-        pause.append(power_db(u, ps))
-        vowel.append(power_db(u, vs))
-        shifted.append(power_db(u, [(min(a + 0.25, dur), min(b + 0.25, dur)) for a, b in ps]))
+        pause.append(voices.interval_power_db(u, ps))
+        vowel.append(voices.interval_power_db(u, vs))
+        shifted.append(voices.interval_power_db(u, [(min(a + 0.25, dur), min(b + 0.25, dur)) for a, b in ps]))
         db, dt = frame_db(u["samples"], sr)
         loud = np.percentile(db, 95)
         for k, (p, a, b) in enumerate(sp[:-1]):

@@ -51,19 +51,11 @@ def table_segments():
         return set(re.findall(r'\{"([^"]+)",\s*\{', f.read()))
 
 
-def spans(utt):
-    """(ipa, start, end) of every event; the last one ends with the audio."""
-    ph, dur = utt["phonemes"], len(utt["samples"]) / utt["sample_rate"]
-    return [(p, s, ph[i + 1][1] if i + 1 < len(ph) else dur) for i, (p, s, _) in enumerate(ph)]
-
-
-def mean_db(utt, intervals, trim=0.01):
-    """Mean power (dB) of the samples inside the intervals, each trimmed by ``trim`` s at both ends."""
-    x, sr = np.asarray(utt["samples"], np.float64), utt["sample_rate"]
-    parts = [x[int((a + trim) * sr):int((b - trim) * sr)] for a, b in intervals if b - a > 2 * trim + 0.01]
-    parts = [p for p in parts if p.size]
-    assert parts, "no interval long enough to measure"
-    return 10 * math.log10(np.mean(np.concatenate(parts) ** 2) + 1e-12)
+def mean_db(utt, intervals):
+    """Mean power (dB) inside the intervals; at least one must be long enough to measure."""
+    db = voices.interval_power_db(utt, intervals)
+    assert not math.isnan(db), "no interval long enough to measure"
+    return db
 
 
 VOWELS = {"a", "ɑ", "æ", "ɐ", "ʌ", "ɒ", "ɔ", "o", "ɛ", "e", "ə", "ɜ", "ɚ", "ɝ", "i", "ɪ", "u", "ʊ"}
@@ -188,7 +180,7 @@ def test_pauses_are_quiet_and_vowels_loud(engine, voice):
     """The timing is real: the audio inside the pause events is far quieter than inside the
     vowels; the same events shifted by 0.25 s do not separate the two."""
     utt = say(COMMA, engine, voice)
-    sp = spans(utt)
+    sp = voices.event_spans(utt)
     pause = [(a, b) for p, a, b in sp if p == "_"]
     vowel = [(a, b) for p, a, b in sp if phonemes.split_segments(p)[0] in VOWELS]
     assert pause and vowel
@@ -246,7 +238,7 @@ def test_articulation_track_takes_every_engine():
         assert track.shape == (int(round(dur * 60)), 6) and np.all(np.isfinite(track))
         # the mouth is nearly closed in the middle of the comma's pause, open in the vowels
         names = [p for p, _, _ in utt["phonemes"]]
-        sp = spans(utt)
+        sp = voices.event_spans(utt)
         a, b = max(((a, b) for p, a, b in sp[1:-1] if p == "_"), key=lambda ab: ab[1] - ab[0])
         mid = int(((a + b) / 2) * 60)
         assert track[mid, 0] < track[:, 0].max() * 0.5, (engine, names)
