@@ -194,6 +194,25 @@ TEST(Mesh, BadFiles) {
   write_bytes(tmp("trunc2.ply"), b.substr(0, b.size() - 5));
   expect_format_error([] { read_mesh(tmp("trunc2.ply")); }, "truncated binary PLY");
 
+  // A damaged format line is refused by the header scan: OpenMesh's reader would loop on a
+  // version it cannot parse (one changed byte of "1.0" made it spin for minutes).
+  const size_t version = b.find("format binary_little_endian 1.0") + 28;
+  for (const char c : {'x', '.', 'A', '\0'}) {
+    std::string bad = b;
+    bad[version] = c;
+    write_bytes(tmp("version.ply"), bad);
+    expect_format_error([] { read_mesh(tmp("version.ply")); },
+                        c == '\0' ? "contains a NUL byte" : "unsupported PLY version");
+  }
+  std::string nul_count = b;
+  nul_count[b.find("element face ") + 13] = '\0';  // "element face <NUL>": an empty count
+  write_bytes(tmp("nulcount.ply"), nul_count);
+  expect_format_error([] { read_mesh(tmp("nulcount.ply")); }, "contains a NUL byte");
+  std::string extra = b;
+  extra.insert(version + 3, " 2");
+  write_bytes(tmp("format3.ply"), extra);
+  expect_format_error([] { read_mesh(tmp("format3.ply")); }, "malformed PLY format line");
+
   write_bytes(tmp("range.obj"), "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 4\n");
   expect_format_error([] { read_mesh(tmp("range.obj")); }, "out of range");
 

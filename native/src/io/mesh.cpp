@@ -92,6 +92,8 @@ PlyScan scan_ply(const std::string& path, std::istream& in) {
       continue;
     }
     if (bytes > (1 << 20)) fail_read(path, "PLY header longer than 1 MiB");
+    if (line.find('\0') != std::string::npos)
+      fail_read(path, "PLY header line " + std::to_string(line_no) + " contains a NUL byte");
     std::vector<std::string> t = split_ws(line);
     if (t.empty() || t[0] == "comment" || t[0] == "obj_info") continue;
     if (t[0] == "end_header") {
@@ -99,7 +101,9 @@ PlyScan scan_ply(const std::string& path, std::istream& in) {
       break;
     }
     if (t[0] == "format") {
-      if (t.size() < 2) fail_read(path, "malformed PLY format line");
+      if (t.size() != 3) fail_read(path, "malformed PLY format line '" + line + "' (expected 'format TYPE 1.0')");
+      // PLY has one version; OpenMesh's reader loops on a version it cannot parse.
+      if (t[2] != "1.0") fail_read(path, "unsupported PLY version '" + t[2] + "' (only 1.0 exists)");
       if (t[1] == "ascii") {
         s.binary = false;
       } else if (t[1] == "binary_little_endian" || t[1] == "binary_big_endian") {
@@ -115,7 +119,7 @@ PlyScan scan_ply(const std::string& path, std::istream& in) {
       char* end = nullptr;
       errno = 0;
       long long c = std::strtoll(t[2].c_str(), &end, 10);
-      if (errno != 0 || *end != '\0' || c < 0)
+      if (errno != 0 || end == t[2].c_str() || end != t[2].c_str() + t[2].size() || c < 0)
         fail_read(path, "bad PLY element count '" + t[2] + "'");
       e.count = c;
       if (e.name == "vertex") s.n_vertices = c;
