@@ -300,7 +300,7 @@ def predict_gaps(model, template: np.ndarray, rig, audio: str) -> np.ndarray:
 
 
 def _track(cid: str, role: str, fps: float, duration: float, gap_m: np.ndarray, rest_m: float,
-           tokens: List[Token], silences: list, phones: list, lead_s: float = 0.0) -> ClipTrack:
+           tokens: List[Token], silences: list, phones: list, lead_s: float) -> ClipTrack:
     gap_mm = 1e3 * np.asarray(gap_m, np.float64)
     spans = np.asarray([(t.start - lead_s, t.end - lead_s) for t in tokens], np.float64).reshape(-1, 2)
     scores = span_means(gap_mm, fps, spans)
@@ -308,7 +308,7 @@ def _track(cid: str, role: str, fps: float, duration: float, gap_m: np.ndarray, 
     return ClipTrack(cid, role, fps, duration, gap_mm, 1e3 * rest_m, tokens, scores, mask, phones, silences)
 
 
-def _espeak_track(model, template, rig, rest_m: float, clip: realclips.Clip, lead_s: float = 0.0) -> ClipTrack:
+def _espeak_track(model, template, rig, rest_m: float, clip: realclips.Clip, lead_s: float) -> ClipTrack:
     with tempfile.TemporaryDirectory(prefix="gdpnet-eval-real-") as tmp:
         wav, timing = os.path.join(tmp, "espeak.wav"), os.path.join(tmp, "espeak.json")
         try:

@@ -239,15 +239,15 @@ def _speak_sentence(text: str, voice: dict, seed: Sequence[int], how: delivery.D
     again at the rate that fits. ``cache``: phrase -> utterance already spoken by ``voice``."""
     cache = cache or {}
 
-    def speak(v):
-        return lambda phrase: cache[phrase] if v is voice and phrase in cache else speak_with(phrase, v)
+    def spoken(phrase):  # at the voice's own rate: the batch's utterance where there is one
+        return cache[phrase] if phrase in cache else speak_with(phrase, voice)
 
-    utt = delivery.render(text, speak(voice), np.random.default_rng(list(seed)), how)
+    utt = delivery.render(text, spoken, np.random.default_rng(list(seed)), how)
     dur = _speech_seconds(utt)
     if not MIN_SECONDS <= dur <= MAX_SECONDS and text.count(" ") >= 6:
         target = min(max(dur, MIN_SECONDS + 0.2), MAX_SECONDS - 0.2)
         faster = _at_rate(voice, dur / target)
-        utt = delivery.render(text, speak(faster), np.random.default_rng(list(seed)), how)
+        utt = delivery.render(text, lambda phrase: speak_with(phrase, faster), np.random.default_rng(list(seed)), how)
     return utt
 
 
