@@ -23,6 +23,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import sys
 import time
 import traceback
 from dataclasses import dataclass
@@ -290,8 +291,22 @@ def _one_line(exc: BaseException) -> str:
     return text or type(exc).__name__
 
 
+def _printable_file_names() -> None:
+    """File names that are not UTF-8 (surrogate escapes in Python) print as their own bytes on
+    stdout, as ls prints them, and with backslash escapes on stderr, instead of failing."""
+    for stream, errors in ((sys.stdout, "surrogateescape"), (sys.stderr, "backslashreplace")):
+        reconfigure = getattr(stream, "reconfigure", None)
+        # only the process's own streams: one a caller put in their place stays as it is
+        if reconfigure is not None and stream in (sys.__stdout__, sys.__stderr__):
+            try:
+                reconfigure(errors=errors)
+            except (ValueError, OSError):  # a stream that cannot change (closed, or not text)
+                pass
+
+
 def main(argv=None) -> int:
     """Runs one command line; returns its exit status (see the module docstring)."""
+    _printable_file_names()
     parser = build_parser()
     try:
         args = parse(parser, argv)

@@ -13,25 +13,25 @@ namespace gdpnet::python {
 namespace {
 
 /// (V (N, 3) float32, F (M, 3) int32)
-py::tuple read_mesh(const std::string& path) {
+py::tuple read_mesh(const Path& path) {
   mesh::Mesh mh;
   {
     py::gil_scoped_release nogil;
-    mh = mesh::read_mesh(path);
+    mh = mesh::read_mesh(path.string());
   }
   return py::make_tuple(copy_matrix(mh.V), copy_matrix(mh.F));
 }
 
-void write_mesh(const std::string& path, const py::object& vertices, const py::object& faces) {
+void write_mesh(const Path& path, const py::object& vertices, const py::object& faces) {
   const MeshArrays a = mesh_arrays(vertices, faces);
   mesh::Mesh mh;
   mh.V = matrix_of(a.vertices);
   mh.F = matrix_of(a.faces);
   py::gil_scoped_release nogil;
-  mesh::write_mesh(path, mh);
+  mesh::write_mesh(path.string(), mh);
 }
 
-std::vector<std::string> write_obj_sequence(const std::string& dir, const std::string& prefix,
+py::list write_obj_sequence(const Path& dir, const Path& prefix,
                                             const py::object& frames, const py::object& faces) {
   const std::string not_numeric = "frames and faces must be numeric arrays";
   CArray<float> a = array_arg<float>(frames, not_numeric);
@@ -41,8 +41,14 @@ std::vector<std::string> write_obj_sequence(const std::string& dir, const std::s
   mesh::Mesh topo;
   topo.V = MatR<float>::Zero(a.shape(1), 3);
   topo.F = matrix_of(f);
-  py::gil_scoped_release nogil;
-  return mesh::write_obj_sequence(dir, prefix, a.data(), a.shape(0), topo);
+  std::vector<std::string> paths;
+  {
+    py::gil_scoped_release nogil;
+    paths = mesh::write_obj_sequence(dir.string(), prefix.string(), a.data(), a.shape(0), topo);
+  }
+  py::list out;
+  for (const std::string& p : paths) out.append(path_str(p));
+  return out;
 }
 
 void bind_meshes(py::module_& m) {
@@ -58,20 +64,20 @@ py::array_t<float> windows_array(const features::Windows& w) {
   return copy_array(w.data.data(), {py::ssize_t(w.frames), py::ssize_t(w.window), py::ssize_t(w.dim)});
 }
 
-py::tuple decode_audio(const std::string& path, int sample_rate) {
+py::tuple decode_audio(const Path& path, int sample_rate) {
   audio::Decoded d;
   {
     py::gil_scoped_release nogil;
-    d = sample_rate > 0 ? audio::load_mono(path, sample_rate) : audio::decode(path);
+    d = sample_rate > 0 ? audio::load_mono(path.string(), sample_rate) : audio::decode(path.string());
   }
   return py::make_tuple(copy_vector(d.samples), d.sample_rate);
 }
 
-py::array_t<float> audio_features(const std::string& path, double fps) {
+py::array_t<float> audio_features(const Path& path, double fps) {
   features::Windows w;
   {
     py::gil_scoped_release nogil;
-    w = features::logmel_windows_from_file(path, fps);
+    w = features::logmel_windows_from_file(path.string(), fps);
   }
   return windows_array(w);
 }

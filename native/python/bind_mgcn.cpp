@@ -214,13 +214,13 @@ void bind_mgcn_class(py::module_& m) {
            py::arg("config"), py::arg("template"), py::arg("faces"),
            py::arg("factors") = std::vector<double>{4, 4, 4, 4}, py::arg("seed") = 0,
            "Builds the hierarchy of the template mesh (N, 3) with faces (M, 3).")
-      .def_static("load", [](const std::string& path) {
+      .def_static("load", [](const Path& path) {
             py::gil_scoped_release nogil;
-            return std::make_shared<MGCN>(MGCN::load(path));
+            return std::make_shared<MGCN>(MGCN::load(path.string()));
           }, py::arg("path"), "Strict loader; FormatError naming the file and the problem.")
-      .def("save", [](const MGCN& s, const std::string& path) {
+      .def("save", [](const MGCN& s, const Path& path) {
             py::gil_scoped_release nogil;
-            s.save(path);
+            s.save(path.string());
           }, py::arg("path"))
       .def("train", &train,
            py::arg("frames"), py::arg("epochs") = defaults.epochs, py::arg("batch") = defaults.batch,

@@ -135,7 +135,8 @@ void bind_configs(py::module_& m) {
       .def_readwrite("seed", &TrainConfig::seed)
       .def_readwrite("threads", &TrainConfig::threads)
       .def_readwrite("progress_every", &TrainConfig::progress_every)
-      .def_readwrite("checkpoint_path", &TrainConfig::checkpoint_path)
+      .def_property("checkpoint_path", [](const TrainConfig& c) { return path_str(c.checkpoint_path); },
+                    [](TrainConfig& c, const Path& p) { c.checkpoint_path = p.string(); })
       .def_readwrite("checkpoint_every_steps", &TrainConfig::checkpoint_every_steps)
       .def_readwrite("augment_probability", &TrainConfig::augment_probability)
       .def_readwrite("augment_copies", &TrainConfig::augment_copies)
@@ -148,13 +149,13 @@ void bind_configs(py::module_& m) {
 
 void bind_model_class(py::module_& m) {
   py::class_<Model, std::shared_ptr<Model>>(m, "Model", "A trained GDPnet (immutable; thread-safe predict).")
-      .def_static("load", [](const std::string& path) {
+      .def_static("load", [](const Path& path) {
             py::gil_scoped_release nogil;
-            return std::make_shared<Model>(Model::load(path));
+            return std::make_shared<Model>(Model::load(path.string()));
           }, py::arg("path"), "Loads and validates a model file; raises FormatError naming the problem.")
-      .def("save", [](const Model& self, const std::string& path) {
+      .def("save", [](const Model& self, const Path& path) {
             py::gil_scoped_release nogil;
-            self.save(path);
+            self.save(path.string());
           }, py::arg("path"), "Writes the model atomically.")
       .def_property_readonly("config", &Model::config)
       .def_property_readonly("identity_names", &Model::identity_names)

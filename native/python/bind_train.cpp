@@ -198,9 +198,9 @@ void bind_trainer(py::module_& m) {
   py::class_<Trainer>(m, "Trainer", "Trains GDPnet on NumPy arrays (see gdpnet.train for a one-call form).")
       .def(py::init<ModelConfig, TrainConfig, std::vector<std::string>>(), py::arg("model_config"),
            py::arg("train_config"), py::arg("identity_names"))
-      .def_static("resume", [](const std::string& path, int epochs) {
+      .def_static("resume", [](const Path& path, int epochs) {
             py::gil_scoped_release nogil;
-            return Trainer::resume(path, epochs);
+            return Trainer::resume(path.string(), epochs);
           }, py::arg("checkpoint"), py::arg("epochs") = 0,
           "Reopens a checkpoint; epochs > 0 changes the total number of epochs.")
       .def("initialize", &initialize,
@@ -214,9 +214,9 @@ void bind_trainer(py::module_& m) {
       .def("step", &step, py::arg("data"), py::arg("frames"), "One Adam step on the pairs ending at `frames`.")
       .def("evaluate", &evaluate, py::arg("data"), "Validation loss (position + lambda2 velocity) over all frames.")
       .def("model", [](const Trainer& t) { return std::make_shared<Model>(t.model()); })
-      .def("save_checkpoint", [](const Trainer& t, const std::string& p) {
+      .def("save_checkpoint", [](const Trainer& t, const Path& p) {
             py::gil_scoped_release nogil;
-            t.save_checkpoint(p);
+            t.save_checkpoint(p.string());
           }, py::arg("path"))
       .def_property_readonly("history", [](const Trainer& t) {
             py::list l;

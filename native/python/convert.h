@@ -20,9 +20,11 @@
 
 #include <pybind11/numpy.h>
 #include <pybind11/pybind11.h>
+#include <pybind11/stl/filesystem.h>
 
 #include <algorithm>
 #include <cstdint>
+#include <filesystem>
 #include <initializer_list>
 #include <string>
 #include <vector>
@@ -30,6 +32,17 @@
 namespace gdpnet::python {
 
 namespace py = pybind11;
+
+/// A file or folder argument: str, bytes or os.PathLike. File names that are not UTF-8 (which
+/// os.listdir gives as surrogate escapes) reach the core as their original bytes; path.string()
+/// is that byte string.
+using Path = std::filesystem::path;
+
+/// A native path as a Python str the way os.fsdecode makes it (surrogate escapes for bytes
+/// that are not UTF-8), so it round-trips through open() and Path arguments.
+inline py::str path_str(const std::string& native) {
+  return py::reinterpret_steal<py::str>(PyUnicode_DecodeFSDefaultAndSize(native.data(), py::ssize_t(native.size())));
+}
 
 /// A C-contiguous array of T; ensure() converts other dtypes and layouts (a copy).
 template <typename T>
