@@ -27,7 +27,7 @@ from typing import Callable, Dict, List, Optional
 import numpy as np
 
 from . import _native as nat
-from . import console, frontends, geometry, training, vocaset
+from . import atomic, console, frontends, geometry, training, vocaset
 from . import experiment as ex
 from .experiment import evaluate_baseline, mean_displacement_baseline  # noqa: F401  (ablation's names)
 
@@ -111,10 +111,9 @@ def write_tables(out_dir: str, runs: List[dict], baseline: dict, variants: str) 
     lines.append(f"| template + mean displacement | | | | | {baseline['val']['mean']['mve_mm']:.3f} | "
                  f"{baseline['test']['mean']['mve_mm']:.3f} | {baseline['test']['mean']['lve_mm']:.3f} | |")
     note = f"\nMean vertex error in mm; seeds {seeds} (mean ± std over seeds where several)."
-    with open(os.path.join(out_dir, "table1.md"), "w") as f:
-        f.write("# Table 1: ablation\n\n" + "\n".join(lines) + "\n" + note + "\n")
-    with open(os.path.join(out_dir, "table1.json"), "w") as f:
-        json.dump({"rows": t1, "baseline": baseline}, f, indent=1)
+    atomic.write_text(os.path.join(out_dir, "table1.md"),
+                      "# Table 1: ablation\n\n" + "\n".join(lines) + "\n" + note + "\n")
+    atomic.write_json(os.path.join(out_dir, "table1.json"), {"rows": t1, "baseline": baseline}, indent=1)
     # Table 2
     first = by_variant[variants[0]][0]
     val_spk, test_spk = list(first["val"]["speakers"]), list(first["test"]["speakers"])
@@ -137,12 +136,11 @@ def write_tables(out_dir: str, runs: List[dict], baseline: dict, variants: str) 
             cells["cross-language"] = [r["cross"]["mean"]["mve_mm"] for r in rs]
         t2.append({"variant": v, **cells})
         lines.append(f"| ({v}) | " + " | ".join(_fmt(cells[h]) for h in head[1:]) + " |")
-    with open(os.path.join(out_dir, "table2.md"), "w") as f:
-        f.write("# Table 2: per-speaker error (mm)\n\n" + "\n".join(lines) + "\n\nNoise column: mean of the "
-                "errors with Gaussian noise (10 dB SNR), natural noise (another speaker's sentence, 10 dB) and "
-                "impulse outliers (8/s at 0.8).\n")
-    with open(os.path.join(out_dir, "table2.json"), "w") as f:
-        json.dump({"rows": t2}, f, indent=1)
+    atomic.write_text(os.path.join(out_dir, "table2.md"),
+                      "# Table 2: per-speaker error (mm)\n\n" + "\n".join(lines) + "\n\nNoise column: mean of the "
+                      "errors with Gaussian noise (10 dB SNR), natural noise (another speaker's sentence, 10 dB) and "
+                      "impulse outliers (8/s at 0.8).\n")
+    atomic.write_json(os.path.join(out_dir, "table2.json"), {"rows": t2}, indent=1)
 
 
 def plot_curves(path: str, runs: List[dict]) -> None:
@@ -165,7 +163,8 @@ def plot_curves(path: str, runs: List[dict]) -> None:
         ax.grid(alpha=0.3)
     axes[1].legend(fontsize=7)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    with atomic.staged(path) as tmp:
+        fig.savefig(tmp, dpi=110)
     plt.close(fig)
 
 
@@ -196,7 +195,8 @@ def plot_heatmap(path: str, vertices: np.ndarray, faces: np.ndarray, error_mm: n
     ax.set_title(title, fontsize=9)
     fig.colorbar(pc, ax=ax, fraction=0.04, label="mean vertex error (mm)")
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    with atomic.staged(path) as tmp:
+        fig.savefig(tmp, dpi=120)
     plt.close(fig)
 
 
@@ -258,8 +258,8 @@ def run(args) -> int:
             runs.append(r)
             _say(f"ablation ({v}) seed {seed}: val {r['val']['mean']['mve_mm']:.3f} mm, "
                  f"test {r['test']['mean']['mve_mm']:.3f} mm in {secs:.0f} s")
-            with open(os.path.join(args.out, "runs.json"), "w") as f:
-                json.dump({"runs": runs, "baseline": baseline, "geometry": geo}, f, indent=1)
+            atomic.write_json(os.path.join(args.out, "runs.json"),
+                              {"runs": runs, "baseline": baseline, "geometry": geo}, indent=1)
     return _report(args, ds, runs, baseline)
 
 
@@ -294,8 +294,7 @@ def reevaluate(args) -> int:
         r.update(_evaluate_run(nat.Model.load(r["model"]), ds, cross, lips, args.noise))
         _say(f"ablation ({r['variant']}) seed {r['seed']}: val {r['val']['mean']['mve_mm']:.3f} mm, "
              f"test {r['test']['mean']['mve_mm']:.3f} mm")
-    with open(path, "w") as f:
-        json.dump(saved, f, indent=1)
+    atomic.write_json(path, saved, indent=1)
     return _report(args, ds, saved["runs"], saved["baseline"])
 
 

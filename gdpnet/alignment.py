@@ -34,7 +34,7 @@ import wave
 from dataclasses import dataclass, field
 from typing import List, Sequence, Tuple
 
-from . import console, jsonfile, realclips
+from . import atomic, console, jsonfile, realclips
 
 __all__ = ["Alignment", "AlignmentError", "AlignerUnavailable", "PIN", "SILENCE_WORDS", "is_silence",
            "read_alignment", "write_alignment", "align_clip", "read_pocketsphinx_phones",
@@ -99,8 +99,7 @@ def write_alignment(path: str, alignment: Alignment) -> None:
     for key in ("words", "phones", "silences"):
         rows = ",\n  ".join(json.dumps(x, ensure_ascii=False) for x in doc[key])
         parts.append(f' "{key}": [\n  {rows}\n ]' if rows else f' "{key}": []')
-    with open(path, "w", encoding="utf-8") as f:
-        f.write(",\n".join(parts) + "}\n")
+    atomic.write_text(path, ",\n".join(parts) + "}\n")
 
 
 def _time(value, what: str) -> float:

@@ -11,7 +11,9 @@ Exit status, the same for every command:
     0    done
     1    failed: an unexpected error. One line "gdpnet CMD: failed: <error>" on stderr; with
          the environment variable GDPNET_DEBUG set (to anything but 0) the traceback too.
-         ``check`` also exits 1 when one of its checks fails.
+         An output that cannot be written (gdpnet.atomic.WriteError: a full disk, a
+         read-only folder) is one line "gdpnet CMD: failed: cannot write PATH: REASON"; the
+         file at PATH is then as it was. ``check`` also exits 1 when one of its checks fails.
     2    refused input. One line "gdpnet CMD: error: <problem>" on stderr: a bad argument,
          a missing, unreadable or damaged file, an input a format reader or the bake refuses
          (ValueError: FormatError, BakeError, ...), a build without a speech synthesiser
@@ -21,6 +23,7 @@ Exit status, the same for every command:
 from __future__ import annotations
 
 import argparse
+import errno
 import json
 import os
 import sys
@@ -29,7 +32,7 @@ import traceback
 from dataclasses import dataclass
 from typing import Callable, Optional
 
-from . import ablation, alignment, bake, bench, check, console, experiment, frontends, realspeech, synth
+from . import ablation, alignment, atomic, bake, bench, check, console, experiment, frontends, realspeech, synth
 from ._native import Cancelled, demo_head, find_mouth_loop, read_mesh
 
 #: Exit statuses (see the module docstring).
@@ -66,6 +69,11 @@ def _run_info(args) -> int:
     return 0
 
 
+def _npy_path(path: str) -> str:
+    """Where an --out .npy goes: ``path``, with ".npy" appended when it lacks it (as numpy.save)."""
+    return path if path.endswith(".npy") else path + ".npy"
+
+
 def _features_arguments(p) -> None:
     p.add_argument("audio", help="audio file (WAV, FLAC, OGG)")
     p.add_argument("--out", required=True, help="output .npy path")
@@ -73,13 +81,11 @@ def _features_arguments(p) -> None:
 
 
 def _run_features(args) -> int:
-    import numpy as np
-
     if not args.fps > 0:
         raise ValueError(f"--fps must be positive, got {args.fps:g}")
     fe = frontends.NATIVE
     feats = fe.from_audio(args.audio, fps=args.fps)
-    np.save(args.out, feats)
+    atomic.save_npy(_npy_path(args.out), feats)
     print(f"{args.out}: {feats.shape[0]} windows of {feats.shape[1]} x {feats.shape[2]} "
           f"({fe.name}, {args.fps:g} fps)")
     return 0
@@ -153,8 +159,6 @@ def _predict_arguments(pr) -> None:
 
 def _run_predict(args) -> int:
     """Vertices (F, N, 3) of a clip at --fps (default: the model's rate), as in a bake."""
-    import numpy as np
-
     model = bake.load_model(args.model)  # None: the ready model
     try:
         template, _ = read_mesh(args.template)
@@ -172,7 +176,7 @@ def _run_predict(args) -> int:
                           scene_fps=fps, mode="per-frame", progress=progress)
     console.end_line()
     verts = plan.frame_vertices()
-    np.save(args.out, verts)
+    atomic.save_npy(_npy_path(args.out), verts)
     print(f"{args.out}: {verts.shape[0]} frames of {verts.shape[1]} vertices at {fps:g} fps")
     return 0
 
@@ -321,6 +325,11 @@ def main(argv=None) -> int:
     except (Cancelled, KeyboardInterrupt):
         console.say(f"{label}: cancelled")
         return EXIT_CANCELLED
+    except atomic.WriteError as exc:  # the previous file at exc.path is kept
+        console.end_line()
+        refused = exc.errno in (errno.ENOENT, errno.ENOTDIR, errno.EISDIR)  # a bad --out
+        console.say(f"{label}: {'error' if refused else 'failed'}: {_one_line(exc)}")
+        return EXIT_REFUSED if refused else EXIT_FAILED
     except REFUSED as exc:
         console.say(f"{label}: error: {_one_line(exc)}")
         if _debug():

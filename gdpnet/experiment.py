@@ -30,7 +30,7 @@ from typing import Callable, Dict, Optional, Sequence
 import numpy as np
 
 from . import _native as nat
-from . import augment, bake, console, frontends, geometry, training, vocaset
+from . import atomic, augment, bake, console, frontends, geometry, training, vocaset
 from .bake import MEAN_STYLE, resolve_style
 
 #: Degradations of the noise column, in order.
@@ -359,8 +359,7 @@ def run_train(args) -> int:
                    adam_eps_relative=bool(tc.adam_eps_relative), adam_eps_effective=result.effective_adam_eps,
                    geometry=geo, history=result.history)
     if args.report:
-        with open(args.report, "w") as f:
-            json.dump(summary, f, indent=1)
+        atomic.write_json(args.report, summary, indent=1)
     print(f"{args.out}: variant {args.variant}, {result.epochs} epochs on {summary['frames']} frames "
           f"in {result.run_s:.1f} s (data {load_s:.1f} s"
           + (f", geometry latents {geo['seconds']:.1f} s" if geo else "") + ")")

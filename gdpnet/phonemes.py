@@ -38,7 +38,7 @@ import os
 from dataclasses import dataclass
 from typing import Iterable, Mapping, Optional, Sequence
 
-from . import jsonfile
+from . import atomic, jsonfile
 
 
 @dataclass(frozen=True)
@@ -307,7 +307,7 @@ def write_phonemes(path: str, utterance: Mapping, text: Optional[str] = None) ->
     if not os.path.isdir(folder):
         raise FileNotFoundError(f"{path}: folder {folder} does not exist")
     rows = ",\n  ".join(json.dumps(p, ensure_ascii=False) for p in doc["phonemes"])
-    with open(path, "w", encoding="utf-8") as f:  # one phoneme a line
+    with atomic.open_atomic(path, "w") as f:  # one phoneme a line
         f.write(f'{{"text": {json.dumps(text, ensure_ascii=False)}, "seconds": {doc["seconds"]},\n'
                 f' "phonemes": [\n  {rows}\n ]}}\n' if rows else
                 f'{{"text": {json.dumps(text, ensure_ascii=False)}, "seconds": {doc["seconds"]}, "phonemes": []}}\n')

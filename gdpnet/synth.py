@@ -15,6 +15,13 @@ microphone and room. Deterministic from the seed. Files written (read back by ``
     subj_seq_to_idx.pkl       subject -> sentence -> frame -> row of data_verts
     corpus.json               split, lip vertices, mouth loop, speakers, texts, the delivery
                               settings and each sentence's delivery and phoneme timing
+
+Writing over an earlier corpus: every file is first written complete under a temporary
+name (gdpnet.atomic); then corpus.json becomes a marker ``{"incomplete": true, ...}``,
+the files are renamed into place and corpus.json is written last. A run stopped at any
+instant (even SIGKILL) leaves the earlier corpus, the complete new one, or (stopped among
+the renames) the marker, which readers refuse (it has no split); running synth again
+completes it and removes the temporary files a killed run left.
 """
 from __future__ import annotations
 
@@ -25,7 +32,7 @@ from typing import Callable, Optional, Sequence
 
 import numpy as np
 
-from . import delivery, vocaset
+from . import atomic, delivery, vocaset
 
 # Words chosen so that the generated sentences cover every English phoneme (including
 # /ʒ/ in "measure", /ð/ in "the", /θ/ in "thin", /ŋ/ in "song", /ɔɪ/ in "boy").
@@ -175,7 +182,7 @@ def speak(text: str, path: str, phonemes_path: Optional[str] = None, **voice) ->
     x = np.clip(np.asarray(utt["samples"], np.float64), -1.0, 1.0)
     if x.size == 0:
         raise ValueError(f"espeak-ng produced no audio for {text!r}")
-    with wave.open(path, "wb") as w:
+    with atomic.open_atomic(path, "wb") as f, wave.open(f, "wb") as w:
         w.setnchannels(1)
         w.setsampwidth(2)
         w.setframerate(int(utt["sample_rate"]))
@@ -277,14 +284,18 @@ def _spoken_phrases(plan: list, how: delivery.Delivery, seed: Sequence[int]) -> 
 
 def _write_corpus(out_dir: str, plan: list, templates: dict, loop: list, fps: float, info: dict,
                   progress: Optional[Callable[[int, int], None]] = None, done: int = 0, total: int = 0,
-                  how: delivery.Delivery = delivery.DRY, seed: Sequence[int] = (0,)) -> dict:
+                  how: delivery.Delivery = delivery.DRY, seed: Sequence[int] = (0,),
+                  template: Optional[np.ndarray] = None, faces: Optional[np.ndarray] = None) -> dict:
     """Speaks and animates every (name, key, text, voice, gains, offset) of ``plan`` and
-    writes VOCASET's file set plus corpus.json (``info`` completed with frames, lips, texts).
-    Sentence i's delivery is drawn from numpy's generator seeded with (*seed, i)."""
+    writes VOCASET's file set plus corpus.json (``info`` completed with frames, lips, texts)
+    and, with ``faces``, the template mesh ``template``/``faces`` as TEMPLATE_MESH.
+    Sentence i's delivery is drawn from numpy's generator seeded with (*seed, i).
+    Every file is first written under a temporary name; the old corpus is replaced only
+    once all are complete (``_commit_corpus``)."""
     from . import _native as nat
 
     os.makedirs(out_dir, exist_ok=True)
-    # First pass: audio and tracks (frame counts), then one memory-mapped data_verts.
+    # First pass: audio and tracks (frame counts), then data_verts.npy written frame by frame.
     rendered, frames_total, deliveries = [], 0, {}
     spoken = _spoken_phrases(plan, how, seed)
     for i, (name, key, text, voice, gains, offset) in enumerate(plan):
@@ -299,33 +310,53 @@ def _write_corpus(out_dir: str, plan: list, templates: dict, loop: list, fps: fl
         if progress:
             progress(done, total)
     n = len(next(iter(templates.values())))
-    verts = np.lib.format.open_memmap(os.path.join(out_dir, "data_verts.npy"), mode="w+",
-                                      dtype=np.float32, shape=(frames_total, n, 3))
-    audio, index, texts, rigs, row = {}, {}, {}, {}, 0
-    for name, key, text, utt, track in rendered:
-        if name not in rigs:
-            rigs[name] = nat.MouthRig(templates[name], loop)
-        verts[row:row + len(track)] = rigs[name].animate(track, n)
-        index.setdefault(name, {})[key] = {f: row + f for f in range(len(track))}
-        audio.setdefault(name, {})[key] = {"audio": utt["samples"], "sample_rate": utt["sample_rate"]}
-        texts.setdefault(name, {})[key] = text
-        row += len(track)
-        done += 1
-        if progress:
-            progress(done, total)
-    verts.flush()
-    del verts
-    for fname, obj in (("templates.pkl", templates), ("raw_audio_fixed.pkl", audio),
-                       ("subj_seq_to_idx.pkl", index)):
-        with open(os.path.join(out_dir, fname), "wb") as f:
-            pickle.dump(obj, f, protocol=2)
-    first = next(iter(rigs.values()))
-    info = dict(info, num_vertices=n, frames=int(frames_total),
-                lip_vertices=sorted(set(int(i) for i in first.lip_region)), mouth_loop=loop, texts=texts,
-                delivery=delivery.describe(how), deliveries=deliveries)
-    with open(os.path.join(out_dir, "corpus.json"), "w") as f:
-        json.dump(info, f, indent=1, ensure_ascii=False)
+    with atomic.FileSet() as files:
+        audio, index, texts, rigs, row = {}, {}, {}, {}, 0
+        with files.part(os.path.join(out_dir, "data_verts.npy")) as tmp, open(tmp, "xb") as f:
+            np.lib.format.write_array_header_1_0(
+                f, {"descr": "<f4", "fortran_order": False, "shape": (frames_total, n, 3)})
+            for name, key, text, utt, track in rendered:
+                if name not in rigs:
+                    rigs[name] = nat.MouthRig(templates[name], loop)
+                moved = np.ascontiguousarray(rigs[name].animate(track, n), "<f4").reshape(len(track), n, 3)
+                f.write(moved.tobytes())
+                index.setdefault(name, {})[key] = {k: row + k for k in range(len(track))}
+                audio.setdefault(name, {})[key] = {"audio": utt["samples"], "sample_rate": utt["sample_rate"]}
+                texts.setdefault(name, {})[key] = text
+                row += len(track)
+                done += 1
+                if progress:
+                    progress(done, total)
+        for fname, obj in (("templates.pkl", templates), ("raw_audio_fixed.pkl", audio),
+                           ("subj_seq_to_idx.pkl", index)):
+            with files.part(os.path.join(out_dir, fname)) as tmp, open(tmp, "xb") as f:
+                pickle.dump(obj, f, protocol=2)
+        if faces is not None:
+            with files.part(os.path.join(out_dir, TEMPLATE_MESH)) as tmp:
+                nat.write_mesh(tmp, template, np.ascontiguousarray(faces, np.int32))
+        first = next(iter(rigs.values()))
+        info = dict(info, num_vertices=n, frames=int(frames_total),
+                    lip_vertices=sorted(set(int(i) for i in first.lip_region)), mouth_loop=loop, texts=texts,
+                    delivery=delivery.describe(how), deliveries=deliveries)
+        _commit_corpus(out_dir, files, info)
     return info
+
+
+#: What corpus.json holds while a corpus's files are being replaced (``_commit_corpus``):
+#: no "split", so readers refuse the folder until a run of synth completes it.
+INCOMPLETE = {"format": "gdpnet-synthetic-corpus", "incomplete": True,
+              "note": "synth was stopped while replacing this corpus's files: run synth again"}
+
+
+def _commit_corpus(out_dir: str, files: "atomic.FileSet", info: dict) -> None:
+    """Puts a corpus's complete new files in place: corpus.json becomes ``INCOMPLETE``,
+    the files are renamed over the old ones, and corpus.json (``info``) is written last.
+    At every instant the folder holds the previous corpus, or a corpus.json saying it is
+    incomplete, or the complete new corpus (docs/reliability.md)."""
+    cpath = os.path.join(out_dir, "corpus.json")
+    atomic.write_json(cpath, INCOMPLETE, indent=1)
+    files.commit()
+    atomic.write_json(cpath, info, indent=1, ensure_ascii=False)
 
 
 def generate(template: np.ndarray, mouth_loop, out_dir: str, *, subjects: int = 12, sentences: int = 40,
@@ -350,8 +381,6 @@ def generate(template: np.ndarray, mouth_loop, out_dir: str, *, subjects: int = 
     ``engines``: the synthesisers the speakers' voices come from (``VOICES``,
     ``corpus_voices``); the cross-language test set is spoken by espeak-ng (the test
     speakers' espeak-ng variant) whatever their English voice."""
-    from . import _native as nat
-
     if subjects < 3:
         raise ValueError("subjects must be at least 3 (train, validation, test)")
     if sentences < 1:
@@ -398,12 +427,9 @@ def generate(template: np.ndarray, mouth_loop, out_dir: str, *, subjects: int = 
     split = {r: [s["name"] for s in speakers if s["role"] == r] for r in ("train", "val", "test")}
     total = 2 * (len(plan) + (len(cross_plan) if cross_language else 0))
     base = {"format": "gdpnet-synthetic-corpus", "version": 1, "seed": seed, "fps": fps}
-    if faces is not None:
-        os.makedirs(out_dir, exist_ok=True)
-        nat.write_mesh(os.path.join(out_dir, TEMPLATE_MESH), template, np.ascontiguousarray(faces, np.int32))
     info = _write_corpus(out_dir, plan, templates, loop, fps,
                          dict(base, language=language, split=split, speakers=speakers), progress, 0, total,
-                         how=how, seed=(seed, 0))
+                         how=how, seed=(seed, 0), template=template, faces=faces)
     if cross_language:
         test_names = split["test"]
         langs = {name: {key: voice["language"] for n2, key, _, voice, _, _ in cross_plan if n2 == name}

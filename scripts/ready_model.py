@@ -39,7 +39,7 @@ import time
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, ROOT)
 
-from gdpnet import ready  # noqa: E402  (this checkout's package, built by scripts/build.sh)
+from gdpnet import atomic, ready  # noqa: E402  (this checkout's package, built by scripts/build.sh)
 
 PROVENANCE_FORMAT = "gdpnet-ready-model-provenance"
 PROVENANCE_VERSION = 1
@@ -285,11 +285,9 @@ def build(out_dir: str, settings: dict, keep_work: bool = False) -> dict:
         model = os.path.join(work, "ready.safetensors")
         record = provenance(settings, work, model, times, report, result, time.perf_counter() - t0)
         target = os.path.join(out_dir, ready.READY_MODEL_FILE)
-        shutil.copyfile(model, target + ".tmp")
-        os.replace(target + ".tmp", target)
-        with open(os.path.join(out_dir, ready.READY_PROVENANCE_FILE), "w", encoding="utf-8") as f:
-            json.dump(record, f, indent=1, ensure_ascii=False)
-            f.write("\n")
+        with atomic.open_atomic(target, "wb") as out, open(model, "rb") as src:
+            shutil.copyfileobj(src, out)
+        atomic.write_json(os.path.join(out_dir, ready.READY_PROVENANCE_FILE), record, indent=1, ensure_ascii=False)
     finally:
         if keep_work:
             say(f"work folder kept: {work}")

@@ -30,6 +30,7 @@ if __name__ == "__main__" and not __package__:  # run as a file (-P, or python F
     sys.exit(_self.main())
 
 import argparse  # noqa: E402
+import errno  # noqa: E402
 import math  # noqa: E402
 import time  # noqa: E402
 
@@ -269,6 +270,30 @@ def open_scene(path):
         raise B.BakeError(f"--scene {path} cannot be opened as a .blend file ({msg})") from None
 
 
+def _save_blend(path, B):
+    """Saves the scene as a copy at ``path``, atomically: Blender writes a temporary .blend
+    beside it (gdpnet.atomic.staged), which replaces ``path`` once complete. BakeError
+    "cannot write PATH: REASON" when Blender cannot write it (the file at ``path`` is kept)."""
+    import importlib
+
+    atomic = importlib.import_module(gdpnet().__name__ + ".atomic")
+    try:
+        with atomic.staged(path) as tmp:
+            bpy.ops.wm.save_as_mainfile(filepath=tmp, copy=True, check_existing=False)
+    except atomic.WriteError as exc:
+        raise B.BakeError(str(exc)) from None
+    except RuntimeError as exc:  # Blender's report: on a full disk it may give another errno's text
+        reason = str(exc).strip()
+        try:
+            st = os.statvfs(os.path.dirname(os.path.abspath(path)))
+            needed = max(1 << 20, os.path.getsize(path) if os.path.isfile(path) else 0)
+            if os.strerror(errno.ENOSPC) in reason or st.f_bavail * st.f_frsize < needed:
+                reason = os.strerror(errno.ENOSPC)
+        except OSError:
+            pass
+        raise B.BakeError(f"cannot write {path}: {reason}") from None
+
+
 def run(args, log, warn):
     B = core()
     g = gdpnet()
@@ -333,7 +358,7 @@ def run(args, log, warn):
         for w in rec["warnings"]:
             warn(w)
         blend = os.path.join(out, stem + ".blend") if batch else out
-        bpy.ops.wm.save_as_mainfile(filepath=blend, copy=True, check_existing=False)
+        _save_blend(blend, B)
         if args.alembic:
             _alembic(obj, scene, rec, os.path.join(args.alembic, stem + ".abc") if batch else args.alembic, warn)
         png = None

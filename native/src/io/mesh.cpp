@@ -23,6 +23,8 @@
 #include <fstream>
 #include <limits>
 #include <sstream>
+#include <fcntl.h>
+#include <signal.h>
 #include <unistd.h>
 
 namespace gdpnet::mesh {
@@ -321,13 +323,57 @@ std::string temp_name(const std::string& path, const std::string& ext) {
   return tmp.string();
 }
 
-void commit(const std::string& tmp, const std::string& path, const char* who) {
+/// Removes, from `dir`, the temporary files (temp_name, extension `ext`) whose stem
+/// satisfies `ours` and whose process is no longer running: writes killed before their
+/// rename. Errors are ignored (such files are never read).
+template <class Pred>
+void remove_stale_temps(const fs::path& dir, const std::string& ext, Pred ours) {
   std::error_code ec;
+  std::vector<fs::path> stale;
+  for (fs::directory_iterator it(dir.empty() ? fs::path(".") : dir, ec), end; !ec && it != end;
+       it.increment(ec)) {
+    const std::string name = it->path().filename().string();
+    if (name.size() <= 1 + ext.size() || name[0] != '.' ||
+        name.compare(name.size() - ext.size(), ext.size(), ext) != 0)
+      continue;
+    const std::string body = name.substr(1, name.size() - 1 - ext.size());  // STEM.tmpPID_K
+    const size_t at = body.rfind(".tmp");
+    if (at == std::string::npos || !ours(body.substr(0, at))) continue;
+    const std::string mid = body.substr(at + 4);
+    const size_t us = mid.find('_');
+    if (us == 0 || us == std::string::npos || us > 9 || us + 1 == mid.size() ||
+        mid.find_first_not_of("0123456789_") != std::string::npos)
+      continue;
+    const pid_t pid = static_cast<pid_t>(std::stol(mid.substr(0, us)));
+    if (pid != ::getpid() && ::kill(pid, 0) != 0 && errno == ESRCH) stale.push_back(it->path());
+  }
+  for (const fs::path& f : stale) fs::remove(f, ec);
+}
+
+/// fsyncs `tmp` and renames it over `path`; FormatError naming `path` and the cause.
+void commit(const std::string& tmp, const std::string& path, const char* who) {
+  const int fd = ::open(tmp.c_str(), O_RDONLY | O_CLOEXEC);
+  const int err = fd < 0 ? errno : (::fsync(fd) != 0 ? errno : 0);
+  if (fd >= 0) ::close(fd);
+  std::error_code ec;
+  if (err != 0) {
+    fs::remove(tmp, ec);
+    throw FormatError(std::string(who) + ": " + path + ": cannot write: " + std::strerror(err));
+  }
   fs::rename(tmp, path, ec);
   if (ec) {
+    const std::string reason = ec.message();
     fs::remove(tmp, ec);
-    throw FormatError(std::string(who) + ": " + path + ": cannot rename temporary file");
+    throw FormatError(std::string(who) + ": " + path + ": cannot rename temporary file: " + reason);
   }
+}
+
+/// Removes the stale temporary files of writes of `path` (remove_stale_temps).
+void remove_stale_temps_of(const std::string& path) {
+  const fs::path p(path);
+  const std::string stem = p.stem().string();
+  remove_stale_temps(p.parent_path(), p.extension().string(),
+                     [&](const std::string& s) { return s == stem; });
 }
 
 // Writes rows of `V` (n by 3 floats, row-major) and faces of F to an OBJ file.
@@ -335,17 +381,25 @@ void write_obj_file(const std::string& path, const float* V, int64_t n, const Ma
                     const char* who) {
   const std::string tmp = temp_name(path, ".obj");
   std::FILE* f = std::fopen(tmp.c_str(), "wb");
-  if (!f) throw FormatError(std::string(who) + ": " + path + ": cannot open for writing");
+  if (!f)
+    throw FormatError(std::string(who) + ": " + path + ": cannot open for writing: " +
+                      std::strerror(errno));
+  errno = 0;
   bool ok = std::fprintf(f, "# gdpnet\n") > 0;
   for (int64_t i = 0; i < n && ok; ++i)
     ok = std::fprintf(f, "v %.9g %.9g %.9g\n", double(V[3 * i]), double(V[3 * i + 1]),
                       double(V[3 * i + 2])) > 0;
   for (Eigen::Index i = 0; i < F.rows() && ok; ++i)
     ok = std::fprintf(f, "f %d %d %d\n", F(i, 0) + 1, F(i, 1) + 1, F(i, 2) + 1) > 0;
-  ok = (std::fclose(f) == 0) && ok;
+  int err = ok ? 0 : errno;
+  if (std::fclose(f) != 0 && ok) {
+    ok = false;
+    err = errno;
+  }
   if (!ok) {
     std::remove(tmp.c_str());
-    throw FormatError(std::string(who) + ": " + path + ": write failed");
+    throw FormatError(std::string(who) + ": " + path + ": cannot write: " +
+                      std::strerror(err != 0 ? err : EIO));
   }
   commit(tmp, path, who);
 }
@@ -357,6 +411,7 @@ void write_mesh(const std::string& path, const Mesh& mesh) {
   const std::string ext = lower_ext(path);
   if (ext == ".obj") {
     write_obj_file(path, mesh.V.data(), mesh.V.rows(), mesh.F, "write_mesh");
+    remove_stale_temps_of(path);
     return;
   }
   if (ext != ".ply")
@@ -375,20 +430,35 @@ void write_mesh(const std::string& path, const Mesh& mesh) {
             "write_mesh: face " + std::to_string(i) +
                 " is non-manifold (OpenMesh refuses it; write .obj instead)");
   }
-  const std::string tmp = temp_name(path, ".ply");
+  // OpenMesh writes into memory: its file writer does not report a failed write (a full
+  // disk gave a truncated file), so the bytes go to disk here with every step checked.
   OpenMesh::IO::Options opt(OpenMesh::IO::Options::Binary | OpenMesh::IO::Options::LSB);
+  std::ostringstream buf(std::ios::out | std::ios::binary);
   bool ok = false;
   try {
-    ok = OpenMesh::IO::write_mesh(om, tmp, opt);
+    ok = OpenMesh::IO::write_mesh(om, buf, ".ply", opt);
   } catch (const std::exception&) {
     ok = false;
   }
+  if (!ok || !buf) throw FormatError("write_mesh: " + path + ": OpenMesh could not write the mesh");
+  const std::string bytes = buf.str();
+  const std::string tmp = temp_name(path, ".ply");
+  std::FILE* f = std::fopen(tmp.c_str(), "wb");
+  if (!f)
+    throw FormatError("write_mesh: " + path + ": cannot open for writing: " + std::strerror(errno));
+  errno = 0;
+  ok = std::fwrite(bytes.data(), 1, bytes.size(), f) == bytes.size();
+  int err = ok ? 0 : errno;
+  if (std::fclose(f) != 0 && ok) {
+    ok = false;
+    err = errno;
+  }
   if (!ok) {
-    std::error_code ec;
-    fs::remove(tmp, ec);
-    throw FormatError("write_mesh: " + path + ": OpenMesh could not write the file");
+    std::remove(tmp.c_str());
+    throw FormatError("write_mesh: " + path + ": cannot write: " + std::strerror(err != 0 ? err : EIO));
   }
   commit(tmp, path, "write_mesh");
+  remove_stale_temps_of(path);
 }
 
 std::vector<std::string> write_obj_sequence(const std::string& dir, const std::string& prefix,
@@ -412,6 +482,12 @@ std::vector<std::string> write_obj_sequence(const std::string& dir, const std::s
     write_obj_file(p, frames + f * n * 3, n, topology.F, "write_obj_sequence");
     paths.push_back(p);
   }
+  // One scan for the whole sequence: temporary files of PREFIX_NNNNNN.obj left by a kill.
+  const std::string head = prefix + "_";
+  remove_stale_temps(fs::path(dir), ".obj", [&](const std::string& s) {
+    return s.size() > head.size() && s.compare(0, head.size(), head) == 0 &&
+           s.find_first_not_of("0123456789", head.size()) == std::string::npos;
+  });
   return paths;
 }
 

@@ -9,7 +9,9 @@
 
 #include <nlohmann/json.hpp>
 
+#include <dirent.h>
 #include <fcntl.h>
+#include <signal.h>
 #include <sys/stat.h>
 #include <unistd.h>
 
@@ -309,6 +311,29 @@ void sync_parent_dir(const std::string& path) {
   (void)::close(fd);
 }
 
+/// Removes the temporary files `NAME.tmp.PID` of earlier writes of `path` whose process
+/// is no longer running (a write killed before its rename). Errors are ignored: such
+/// files are never read.
+void remove_stale_temps(const std::string& path) {
+  const size_t slash = path.find_last_of('/');
+  const std::string dir = slash == std::string::npos ? "." : (slash == 0 ? "/" : path.substr(0, slash));
+  const std::string prefix = (slash == std::string::npos ? path : path.substr(slash + 1)) + ".tmp.";
+  DIR* d = ::opendir(dir.c_str());
+  if (!d) return;
+  std::vector<std::string> stale;
+  while (const dirent* e = ::readdir(d)) {
+    const std::string name = e->d_name;
+    if (name.size() <= prefix.size() || name.compare(0, prefix.size(), prefix) != 0) continue;
+    const std::string digits = name.substr(prefix.size());
+    if (digits.size() > 9 || digits.find_first_not_of("0123456789") != std::string::npos) continue;
+    const pid_t pid = static_cast<pid_t>(std::stol(digits));
+    if (pid == ::getpid()) continue;
+    if (::kill(pid, 0) != 0 && errno == ESRCH) stale.push_back(dir + "/" + name);
+  }
+  ::closedir(d);
+  for (const std::string& s : stale) (void)::unlink(s.c_str());
+}
+
 }  // namespace
 
 File parse(const std::string& bytes, const std::string& what, const ReadLimits& limits) {
@@ -471,6 +496,7 @@ void write_bytes_atomic(const std::string& path, const std::string& bytes) {
   if (std::rename(tmp.c_str(), path.c_str()) != 0)
     fail_write(path, tmp, "rename " + tmp, errno, nullptr, true);
   sync_parent_dir(path);
+  remove_stale_temps(path);
 }
 
 void write_file(const std::string& path, const File& file) {

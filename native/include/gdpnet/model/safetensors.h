@@ -48,7 +48,9 @@ std::string serialize(const File& file);
 /// gdpnet::FormatError on I/O failure (message names the path and errno text).
 void write_file(const std::string& path, const File& file);
 
-/// Writes `bytes` atomically to `path` (same procedure as write_file).
+/// Writes `bytes` atomically to `path` (same procedure as write_file). The temporary file
+/// is `PATH.tmp.PID`; after the rename, those left by processes no longer running (a
+/// write killed midway) are removed.
 void write_bytes_atomic(const std::string& path, const std::string& bytes);
 
 }  // namespace gdpnet::st
