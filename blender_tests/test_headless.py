@@ -157,6 +157,67 @@ def test_batch_dir_and_list(tmp):
     check_saved(os.path.join(out2, "short1.blend"), "demo_head", expected(FX("short1.wav"), 50.0, head), 1, tmp)
 
 
+def _blends_outside(tmp, outs):
+    """.blend files under tmp that are not directly in one of the folders ``outs``."""
+    found = []
+    for root, _, files in os.walk(os.fsencode(tmp)):
+        for f in files:
+            if f.endswith(b".blend") and os.path.normpath(root) not in {os.fsencode(os.path.normpath(o)) for o in outs}:
+                found.append(os.path.join(root, f))
+    return found
+
+
+def test_batch_of_twenty_with_a_bad_clip_and_untrusted_names(tmp):
+    # 20 clips with a damaged one in the middle, plus file names with a newline, a byte
+    # that is not UTF-8 and 240 characters: the damaged and the non-UTF-8 one fail alone,
+    # each with its message; every other clip is written, with a safe name, into --out only
+    clips = os.path.join(tmp, "clips")
+    os.makedirs(clips)
+    for i in range(20):
+        path = os.path.join(clips, f"clip_{i:02d}.wav")
+        if i == 10:
+            with open(path, "wb") as f:
+                f.write(b"RIFF\x10\x00\x00\x00WAVEjunk" + b"\x00" * 64)
+        else:
+            os.symlink(FX("short1.wav" if i % 2 else "short2.wav"), path)
+    os.symlink(FX("short1.wav"), os.path.join(clips, "new\nline.wav"))
+    os.symlink(FX("short2.wav"), os.path.join(clips, "x" * 240 + ".wav"))
+    os.symlink(FX("short1.wav"), os.path.join(os.fsencode(clips), b"caf\xe9.wav"))
+    out = os.path.join(tmp, "out")
+    r = bake_cmd("--model", FX("head.safetensors"), "--batch-dir", clips, "--demo-head", "--out", out, timeout=300)
+    check(r.returncode == 1, "a batch with failed clips must exit 1", r)
+    check("clip_10.wav failed: " in r.stderr and "clip_10.wav: " in r.stderr, "the damaged clip's message", r)
+    check("caf\\xe9.wav failed: audio file 'caf\\xe9.wav': the file name is not valid UTF-8" in r.stderr,
+          "the non-UTF-8 name's message", r)
+    check("2 of 23 clips failed" in r.stderr and "Traceback" not in r.stderr, "batch summary", r)
+    written = sorted(os.listdir(out))
+    want = sorted([f"clip_{i:02d}.blend" for i in range(20) if i != 10] + ["new_line.blend"])
+    check(len(written) == 21 and all(w.endswith(".blend") for w in written), f"outputs {written}", r)
+    check(set(want) <= set(written), f"outputs {written} miss some of {want}", r)
+    long = [w for w in written if w.startswith("x" * 100)]
+    check(len(long) == 1 and len(long[0].encode()) <= 255 and "~" in long[0], f"long name {long}", r)
+    # one clip of the batch reopened: it animates as predicted
+    check_saved(os.path.join(out, "clip_11.blend"), "demo_head",
+                expected(FX("short1.wav"), 24.0, gdpnet.demo_head()["vertices"]), 1, tmp)
+
+    # a --list with paths that leave its folder, absolute paths, colliding names, a NUL
+    # byte and a non-UTF-8 name: outputs only in --out, the last two refused alone
+    lists = os.path.join(tmp, "lists")
+    os.makedirs(os.path.join(lists, "sub"))
+    os.symlink(FX("short2.wav"), os.path.join(lists, "sub", "short1.wav"))
+    with open(os.path.join(lists, "clips.txt"), "wb") as f:
+        f.write(b"../clips/clip_00.wav\n" + os.fsencode(FX("short1.wav")) + b"\nsub/short1.wav\n"
+                b"../clips/../clips/clip_01.wav\r\n" + b"bad\x00name.wav\n../clips/caf\xe9.wav\n")
+    out2 = os.path.join(tmp, "listed")
+    r = bake_cmd("--model", FX("head.safetensors"), "--list", os.path.join(lists, "clips.txt"), "--demo-head",
+                 "--out", out2, "--no-sound")
+    check(r.returncode == 1 and "2 of 6 clips failed" in r.stderr and "Traceback" not in r.stderr, "list batch", r)
+    check("the path holds a NUL byte" in r.stderr and "bad\\x00name.wav" in r.stderr, "NUL message", r)
+    check(sorted(os.listdir(out2)) == ["clip_00.blend", "clip_01.blend", "short1.blend", "short1_wav.blend"],
+          f"list outputs {sorted(os.listdir(out2))}", r)
+    check(not _blends_outside(tmp, [out, out2]), f"written outside --out: {_blends_outside(tmp, [out, out2])}", r)
+
+
 PIPELINE = """\
 import sys
 sys.path.insert(0, {addon!r})
@@ -247,7 +308,8 @@ def test_refused_inputs_exit_2_with_the_message(tmp):
 
 
 def main():
-    tests = [(n, f) for n, f in globals().items() if n.startswith("test_") and callable(f)]
+    tests = [(n, f) for n, f in globals().items() if n.startswith("test_") and callable(f)
+             and (not ARGS.only or ARGS.only in n)]
     if not ARGS.from_blender:
         print("SKIP test_bake_saved_by_an_older_blender_plays_and_rebakes (no --from-blender)")
         tests = [(n, f) for n, f in tests if n != "test_bake_saved_by_an_older_blender_plays_and_rebakes"]
@@ -272,6 +334,7 @@ if __name__ == "__main__":
     p.add_argument("--bpy-python", help="run the command in this Python (with the bpy module) instead")
     p.add_argument("--from-blender", metavar="BLENDER",
                    help="an older Blender program: reopen and re-bake a .blend it baked")
+    p.add_argument("--only", metavar="TEXT", help="run only the tests whose name holds TEXT")
     ARGS = p.parse_args()
     USER_RESOURCES = tempfile.mkdtemp(prefix="gdpnet_bpy_user_")
 

@@ -25,6 +25,7 @@ its frame and 0 on the frames either side (linear interpolation).
 """
 from __future__ import annotations
 
+import hashlib
 import math
 import os
 from dataclasses import dataclass, field
@@ -39,7 +40,7 @@ __all__ = [
     "AUDIO_EXTENSIONS", "FEATURE_EXTENSIONS", "MODES", "KEY_PREFIX", "BakeError", "BakePlan",
     "FeatureInput", "default_model_path", "load_model", "load_features", "check_template", "resolve_style",
     "scene_frame_count", "resample", "plan_bake", "keyframe_co", "parse_fps", "BLENDER_FRAME_LIMIT",
-    "MEAN_STYLE", "mean_style",
+    "MEAN_STYLE", "mean_style", "display_name", "check_path_text", "output_name", "OUTPUT_NAME_BYTES",
 ]
 
 AUDIO_EXTENSIONS = (".wav", ".flac", ".ogg", ".oga")
@@ -63,10 +64,90 @@ def _name(path: str) -> str:
     return os.path.basename(os.fspath(path))
 
 
+def display_name(path) -> str:
+    """A file name for messages: the path's last part with control characters (newlines,
+    NUL, ...) and bytes that are not UTF-8 written as escapes (\\n, \\x00, \\xff)."""
+    name = os.path.basename(os.fsdecode(path)) or os.fsdecode(path)
+    out = []
+    for ch in name:
+        o = ord(ch)
+        if 0xDC80 <= o <= 0xDCFF:  # a byte that is not UTF-8 (os.fsdecode's surrogateescape)
+            out.append(f"\\x{o - 0xDC00:02x}")
+        elif ch in "\n\r\t":
+            out.append(repr(ch)[1:-1])
+        elif o < 0x20 or o == 0x7F or 0xD800 <= o <= 0xDFFF:
+            out.append(f"\\x{o:02x}" if o < 0x100 else f"\\u{o:04x}")
+        else:
+            out.append(ch)
+    return "".join(out)
+
+
+def check_path_text(path, what: str) -> str:
+    """The path as str; BakeError for a name no file can have (a NUL byte) or one that is
+    not UTF-8 (Blender and the native readers take UTF-8 paths: rename such a file)."""
+    text = os.fsdecode(path)
+    if "\0" in text:
+        raise BakeError(f"{what} '{display_name(text)}': the path holds a NUL byte")
+    try:
+        text.encode("utf-8")
+    except UnicodeEncodeError:
+        raise BakeError(f"{what} '{display_name(text)}': the file name is not valid UTF-8 "
+                        f"(rename the file)") from None
+    return text
+
+
+#: Longest output name (UTF-8 bytes, before its extension): room for ".blend" and a
+#: counter within the 255 bytes a file name may have.
+OUTPUT_NAME_BYTES = 200
+_UNSAFE_NAME_CHARS = set('/\\<>:"|?*')
+
+
+def _safe_stem(stem: str) -> str:
+    out = []
+    for ch in stem:
+        o = ord(ch)
+        unsafe = ch in _UNSAFE_NAME_CHARS or o < 0x20 or o == 0x7F or 0xD800 <= o <= 0xDFFF
+        out.append("_" if unsafe else ch)
+    s = "".join(out).strip(" ")
+    s = "_" + s[1:] if s.startswith(".") else s  # no hidden files, no "." or ".."
+    if len(s.encode("utf-8")) > OUTPUT_NAME_BYTES:
+        digest = hashlib.sha1(stem.encode("utf-8", "surrogateescape")).hexdigest()[:8]
+        b = s.encode("utf-8")[:OUTPUT_NAME_BYTES - 9].decode("utf-8", "ignore")
+        s = f"{b}~{digest}"
+    return s or "clip"
+
+
+def output_name(path, used: set) -> str:
+    """The output name (no extension) of a batch clip read from ``path``: the file name
+    without its extension, where every character that is a path separator, a control
+    character (NUL, newline, ...), a byte that is not UTF-8 or one of <>:"|?* becomes "_",
+    a leading "." becomes "_", and a name longer than OUTPUT_NAME_BYTES is cut and ends in
+    "~" and 8 hex digits of its hash. The name is never "", "." or "..", holds no
+    separator, so <out>/<name>.blend lies in the output folder. A name already in ``used``
+    (compared case-insensitively: the output folder may be on a case-insensitive file
+    system) gets "_<extension>", then "_2", "_3", ...; the name returned is added to ``used``."""
+    base = os.path.basename(os.fsdecode(path))
+    stem, ext = os.path.splitext(base)
+    stem = _safe_stem(stem)
+    candidates = [stem]
+    if ext.lstrip("."):
+        candidates.append(f"{stem}_{_safe_stem(ext.lstrip('.'))}")
+    for name in candidates:
+        if name.casefold() not in used:
+            break
+    else:
+        k = 2
+        while f"{candidates[-1]}_{k}".casefold() in used:
+            k += 1
+        name = f"{candidates[-1]}_{k}"
+    used.add(name.casefold())
+    return name
+
+
 def _existing_file(path, what: str) -> str:
     if path is None or os.fspath(path) == "":
         raise BakeError(f"no {what} given")
-    path = os.fspath(path)
+    path = check_path_text(os.fspath(path), what)
     if not os.path.exists(path):
         raise BakeError(f"{what} {path} does not exist")
     if not os.path.isfile(path):
@@ -399,7 +480,8 @@ def _poll(cancel: Cancel) -> None:
 def plan_bake(model, template, *, audio=None, features=None, subject: Optional[str] = None,
               sentence: Optional[str] = None, style: Style = None, scene_fps: float = 24.0,
               start_frame: int = 1, mode: str = "basis", threads: int = 0,
-              progress: Progress = None, cancel: Cancel = None) -> BakePlan:
+              progress: Progress = None, cancel: Cancel = None,
+              check_frames: Optional[Callable[[int, int], None]] = None) -> BakePlan:
     """Validates every input, then predicts and resamples; nothing is written anywhere.
 
     model     a Model, the path of a model file, or None: the shipped ready model
@@ -408,6 +490,8 @@ def plan_bake(model, template, *, audio=None, features=None, subject: Optional[s
     style     as resolve_style takes it; None: the mean style (equal weights)
     progress  progress(done, total) in predicted model frames; cancel() -> True stops with
               gdpnet.Cancelled. Raises BakeError for any input the bake refuses.
+    check_frames  check_frames(scene_frames, num_vertices), called once the input is read
+              and before the prediction: where a caller's own size limit raises (BakeError)
     """
     if mode not in MODES:
         raise BakeError(f"bake mode '{mode}' is not one of {', '.join(MODES)}")
@@ -425,6 +509,8 @@ def plan_bake(model, template, *, audio=None, features=None, subject: Optional[s
     tmpl = check_template(model, template)
     weights = resolve_style(model, style)
     inp = load_features(model, audio=audio, features=features, subject=subject, sentence=sentence)
+    if check_frames is not None:
+        check_frames(scene_frame_count(inp.windows.shape[0], model.fps, scene_fps), int(tmpl.shape[0]))
     _poll(cancel)
     coeffs = model.predict_coefficients(inp.windows, style=weights, threads=threads,
                                         progress=progress, cancel=cancel)

@@ -157,8 +157,20 @@ def _predict_arguments(pr) -> None:
     pr.add_argument("--fps", type=float, help="output frame rate (default: the model's)")
 
 
+#: predict writes its (F, N, 3) output in chunks of about this many bytes (gdpnet.npystream)
+PREDICT_CHUNK_BYTES = 32 << 20
+
+
 def _run_predict(args) -> int:
-    """Vertices (F, N, 3) of a clip at --fps (default: the model's rate), as in a bake."""
+    """Vertices (F, N, 3) of a clip at --fps (default: the model's rate), as in a bake.
+
+    Memory does not grow with F x N: the plan holds the clip's coefficients (F, K), and the
+    vertices are computed and written PREDICT_CHUNK_BYTES at a time; an output larger than
+    the free space of its folder is refused before the prediction."""
+    import numpy as np
+
+    from . import npystream
+
     model = bake.load_model(args.model)  # None: the ready model
     try:
         template, _ = read_mesh(args.template)
@@ -171,13 +183,24 @@ def _run_predict(args) -> int:
     def progress(done, total):
         console.progress(f"predict: {done}/{total} frames")
 
+    out = _npy_path(args.out)
+
+    def room(frames, vertices):  # before the prediction: refuse an output the disk cannot take
+        try:
+            npystream.check_room(out, npystream.npy_bytes((frames, vertices, 3), np.float32),
+                                 f"the output ({frames} frames x {vertices} vertices x 3 float32)")
+        except ValueError as exc:
+            raise bake.BakeError(f"{exc}; give a lower --fps or a shorter clip") from None
+
     plan = bake.plan_bake(model, template, audio=args.audio, features=args.features,
                           subject=args.subject, sentence=args.sentence, style=args.style,
-                          scene_fps=fps, mode="per-frame", progress=progress)
+                          scene_fps=fps, mode="basis", progress=progress, check_frames=room)
     console.end_line()
-    verts = plan.frame_vertices()
-    atomic.save_npy(_npy_path(args.out), verts)
-    print(f"{args.out}: {verts.shape[0]} frames of {verts.shape[1]} vertices at {fps:g} fps")
+    shape = (plan.num_frames, plan.num_vertices, 3)
+    rows = max(1, PREDICT_CHUNK_BYTES // (shape[1] * 12))
+    npystream.write_npy(out, shape, np.float32,
+                        (plan.frame_vertices(j, min(j + rows, shape[0])) for j in range(0, shape[0], rows)))
+    print(f"{out}: {shape[0]} frames of {shape[1]} vertices at {fps:g} fps")
     return 0
 
 

@@ -15,6 +15,16 @@ Several clips (one .blend each, in the --out folder):
     python scripts/bake.py --scene scene.blend --model m.safetensors --batch-dir clips/ \\
         --object Head --out baked/
 
+Batch outputs: <out>/<name>.blend (and .png, .abc) where <name> is the clip's file name
+without its extension, made safe by gdpnet.bake.output_name: path separators, control
+characters (NUL, newlines), bytes that are not UTF-8 and <>:"|?* become "_", a leading "."
+becomes "_", a name over 200 bytes is cut and ends in "~<hash>", and a name already used in
+the batch (case-insensitively) gets "_<extension>", then "_2", "_3", ...; so whatever a
+--list line or a file name holds, nothing is written outside --out. A clip whose path has a
+NUL byte or is not UTF-8 fails alone with a message saying so, as does any clip whose input
+is refused (one line each; the batch goes on and exits 1). What one clip made in Blender (its sound datablock) is freed once the next clip replaced it, so a long
+batch keeps a flat memory (scripts/bench_batch.py).
+
 Exit status: 0 done; 2 an input was refused or the arguments are wrong (the message says
 why; no traceback); 1 some clips of a batch failed (the others are written); 130
 interrupted. In Blender, ``--python-exit-code 1`` makes any unexpected Python error exit 1
@@ -141,7 +151,9 @@ def _clips(args):
             raise B.BakeError(f"--batch-dir {args.batch_dir} holds no audio (.wav .flac .ogg) or .npy files")
     if args.list:
         try:
-            with open(args.list) as f:
+            # bytes that are not UTF-8 come through as the file system's own (surrogateescape):
+            # the clip that names them is refused alone (gdpnet.bake.check_path_text)
+            with open(args.list, encoding="utf-8", errors="surrogateescape", newline=None) as f:
                 lines = [ln.strip() for ln in f]
         except OSError as exc:
             raise B.BakeError(f"--list {args.list}: {exc.strerror}") from None
@@ -245,6 +257,16 @@ def _preview(obj, scene, rec, path, args):
         scene.camera = old_camera
 
 
+def _free_unused_sounds(keep):
+    """Removes the sound datablocks a batch's earlier clips left behind: those not in
+    ``keep`` (the scene's own before the batch) that nothing uses any more (the next clip's
+    bake replaced their strip). Blender keeps such datablocks, and their audio handles, until
+    the file is reloaded; a batch of 1,000 clips would hold 1,000 of them."""
+    for s in list(bpy.data.sounds):
+        if s not in keep and s.users == 0:
+            bpy.data.sounds.remove(s)
+
+
 def in_blender() -> bool:
     """True inside the Blender program, False in a Python that imported the bpy module."""
     return bool(bpy.app.binary_path)
@@ -320,12 +342,14 @@ def run(args, log, warn):
         scene.render.fps, scene.render.fps_base = B.parse_fps(args.fps)
     obj = _target(args, scene)
     used, failed = set(), []
+    sounds_before = set(bpy.data.sounds)
     for i, (path, kind) in enumerate(clips):
-        stem = os.path.splitext(os.path.basename(path))[0]
-        if stem in used:
-            stem += "_" + os.path.splitext(path)[1].lstrip(".")
-        used.add(stem)
-        label = f"[{i + 1}/{len(clips)}] {os.path.basename(path)}: " if batch else ""
+        if batch:
+            _free_unused_sounds(sounds_before)
+        # a name of its own in the --out folder, whatever the clip's path holds
+        stem = B.output_name(path, used)
+        shown = B.display_name(path)
+        label = f"[{i + 1}/{len(clips)}] {shown}: " if batch else ""
         t0 = time.perf_counter()
         last = [-1]
 
@@ -336,6 +360,7 @@ def run(args, log, warn):
                 print(f"\r{PROG}: {label}{pct}%", end="", file=sys.stderr, flush=True)
 
         try:
+            B.check_path_text(path, "audio file" if kind == "audio" else "feature file")
             rec = baking.bake(obj, args.model, audio=path if kind == "audio" else None,
                               features=path if kind == "features" else None, subject=args.subject,
                               sentence=args.sentence, style=args.style, mode=args.mode,
@@ -350,7 +375,7 @@ def run(args, log, warn):
                 print(file=sys.stderr)
             if not batch:
                 raise
-            warn(f"{os.path.basename(path)} failed: {exc}")
+            warn(f"{shown} failed: {exc}")
             failed.append(path)
             continue
         if not args.quiet:
@@ -371,6 +396,8 @@ def run(args, log, warn):
         log(f"{blend}: {rec['frames']} frames ({what}, {rec['scene_fps']:g} fps) from frame "
             f"{rec['start_frame']} on '{obj.name}' in {time.perf_counter() - t0:.2f} s"
             + (f"; preview {png}" if png else ""))
+    if batch:
+        _free_unused_sounds(sounds_before)
     if failed:
         warn(f"{len(failed)} of {len(clips)} clips failed")
         return 1

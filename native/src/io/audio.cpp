@@ -9,6 +9,7 @@
 #include <algorithm>
 #include <cerrno>
 #include <cmath>
+#include <cstdio>
 #include <complex>
 #include <cstring>
 #include <memory>
@@ -55,6 +56,16 @@ std::string truncated_chunk_report(SNDFILE* f) {
   return "";
 }
 
+/// The message for audio over kMaxSeconds: the limit, the length found and why.
+std::string too_long(double seconds, bool at_least = false) {
+  char buf[256];
+  std::snprintf(buf, sizeof(buf),
+                "longer than %d hours of audio (%s%.2f h; the limit bounds the memory of a decode "
+                "and of the feature windows of one clip: split the file)",
+                int(kMaxSeconds / 3600), at_least ? "at least " : "", seconds / 3600.0);
+  return buf;
+}
+
 }  // namespace
 
 Decoded decode(const std::string& path) {
@@ -76,6 +87,11 @@ Decoded decode(const std::string& path) {
 
   const int C = info.channels;
   const int64_t max_frames = int64_t(kMaxSeconds * info.samplerate);
+  // Refused from the header, before anything is allocated or decoded: libsndfile's frame
+  // count of an uncompressed file is backed by the file's size (a data chunk longer than
+  // the file is clamped to it), so a long file cannot get past this to the reading loop.
+  if (int64_t(info.frames) > max_frames)
+    fail(path, too_long(double(info.frames) / info.samplerate));
   // Reserve no more than the header claims, the cap, or what the file size could hold
   // at one byte per sample (compressed streams grow the vector in chunks instead).
   const int64_t by_size = int64_t(st.st_size) / C + 1;
@@ -93,7 +109,7 @@ Decoded decode(const std::string& path) {
     sf_count_t got = sf_readf_float(f.get(), buf.data(), kChunk);
     if (got <= 0) break;
     if (frame + got > max_frames)
-      fail(path, "longer than " + std::to_string(int(kMaxSeconds / 3600)) + " hours of audio");
+      fail(path, too_long(double(frame + got) / info.samplerate, true));
     for (sf_count_t t = 0; t < got; ++t) {
       const float* row = buf.data() + std::size_t(t) * C;
       double s = 0.0;
@@ -128,17 +144,17 @@ std::vector<float> resample(const std::vector<float>& x, double in_rate, double 
   require(std::isfinite(out_rate) && out_rate > 0, "resample: out_rate must be positive");
   const std::size_t n_out = std::size_t(std::llround(double(x.size()) * out_rate / in_rate));
   if (in_rate == out_rate) return x;
-  std::vector<float> out(n_out, 0.0f);
-  if (x.empty() || n_out == 0) return out;
-  // soxr may produce a sample more than round(): give it room, then trim.
-  std::vector<float> tmp(n_out + 16, 0.0f);
+  if (x.empty() || n_out == 0) return std::vector<float>(n_out, 0.0f);
+  // soxr may produce a sample more than round(): give it room, then trim in place (one
+  // output buffer: a long file's resampling holds the input and the output only).
+  std::vector<float> out(n_out + 16, 0.0f);
   std::size_t idone = 0, odone = 0;
   const soxr_io_spec_t io = soxr_io_spec(SOXR_FLOAT32_I, SOXR_FLOAT32_I);
   const soxr_quality_spec_t q = soxr_quality_spec(SOXR_HQ, 0);
-  soxr_error_t e = soxr_oneshot(in_rate, out_rate, 1, x.data(), x.size(), &idone, tmp.data(),
-                                tmp.size(), &odone, &io, &q, nullptr);
+  soxr_error_t e = soxr_oneshot(in_rate, out_rate, 1, x.data(), x.size(), &idone, out.data(),
+                                out.size(), &odone, &io, &q, nullptr);
   if (e) throw std::runtime_error(std::string("resample: soxr failed: ") + e);
-  std::copy(tmp.begin(), tmp.begin() + std::min(odone, n_out), out.begin());
+  out.resize(n_out);  // past soxr's count odone the samples are still the zeros set above
   return out;
 }
 

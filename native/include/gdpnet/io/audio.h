@@ -21,7 +21,9 @@
 //     WAV/AIFF data chunk longer than the file; or more than 20 ms fewer frames
 //     than the header promises, e.g. a cut FLAC stream)
 //   "<path>: non-finite sample (NaN or Inf) at frame <i>, channel <c>"
-//   "<path>: longer than <h> hours of audio"
+//   "<path>: longer than <h> hours of audio (<length> h; ...)"  refused from the
+//     header's frame count before any sample is decoded (a stream whose header
+//     under-states its length stops at the cap while reading)
 // Silent audio (all zeros) is not an error: it decodes to zeros, and the features
 // of gdpnet/features.h turn it into all-zero windows.
 //
@@ -39,7 +41,11 @@
 
 namespace gdpnet::audio {
 
-/// Longest audio decode() accepts, in seconds (4 hours).
+/// Longest audio decode() accepts, in seconds (4 hours); a longer file is refused from its
+/// header. What a file just under it costs (scripts/bench_memory.py, peak resident memory
+/// of gdpnet._native.decode_audio, which also copies the 16 kHz samples to Python): 1.8 GB
+/// for 16 kHz mono, 7.1 GB for 48 kHz stereo (4 B per sample of the 48 kHz mono mix, the
+/// 16 kHz output and soxr's work). The feature windows of 4 h at 60 fps add 2.2 GB.
 constexpr double kMaxSeconds = 4.0 * 3600.0;
 /// Accepted file sample rates, Hz.
 constexpr int kMinRate = 1000;
