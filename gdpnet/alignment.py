@@ -140,14 +140,20 @@ def _parse(doc) -> Alignment:
         if phones and a < phones[-1][1] - 1e-9:
             raise ValueError(f"phone {k} ({p['phone']}) starts before the phone before it")
         phones.append((_STRESS.sub("", p["phone"]).upper(), a, b, wi))
-    silences = [(s["label"],) + _span(s, k, "silence", ("label",)) for k, s in enumerate(doc["silences"])]
+    silences = []
+    for k, s in enumerate(doc["silences"]):
+        a, b = _span(s, k, "silence", ("label",))  # checks the entry before s["label"] is read
+        silences.append((s["label"], a, b))
     for kind, items, at in (("phone", phones, 2), ("word", words, 3), ("silence", silences, 2)):
         for k, it in enumerate(items):
             if it[at] > dur + 0.05:
                 raise ValueError(f"{kind} {k} ends at {it[at]} s, after the clip's end ({dur} s)")
+    frame_s = doc.get("frame_s", 0.01) or 0.01
+    if isinstance(frame_s, bool) or not isinstance(frame_s, (int, float)) or not 0 < frame_s < math.inf:
+        raise ValueError(f"frame_s: {frame_s!r} is not a positive frame length in seconds")
     return Alignment(clip=str(doc.get("clip", "")), duration_s=dur, words=words, phones=phones,
                      silences=silences, transcript=str(doc.get("transcript", "")), audio=str(doc.get("audio", "")),
-                     aligner=str(doc.get("aligner", "")), frame_s=float(doc.get("frame_s", 0.01) or 0.01))
+                     aligner=str(doc.get("aligner", "")), frame_s=float(frame_s))
 
 
 def read_alignment(path: str) -> Alignment:
@@ -275,6 +281,8 @@ def read_pocketsphinx_phones(path: str) -> List[Tuple[str, float, float]]:
         return out
     except FileNotFoundError:
         raise ValueError(f"{path}: no pocketsphinx alignment there") from None
+    except RecursionError:
+        raise ValueError(f"{path}: not a pocketsphinx phone alignment (nested too deep)") from None
     except (OSError, ValueError, KeyError, TypeError) as exc:
         raise ValueError(f"{path}: not a pocketsphinx phone alignment ({exc})") from None
 

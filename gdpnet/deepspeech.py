@@ -20,6 +20,7 @@ from typing import Optional
 
 import numpy as np
 
+from .npyfile import check_npy
 from .pickles import safe_load_pickle
 
 NUM_CHARS = 29      # DeepSpeech v0.1.0 alphabet size (logits per step)
@@ -69,6 +70,7 @@ def load_windows_npy(path: str) -> np.ndarray:
     path = os.fspath(path)
     if not os.path.isfile(path):
         raise ValueError(f"{path}: no such DeepSpeech feature file")
+    check_npy(path)  # the header before np.load allocates what it claims
     try:
         arr = np.load(path, allow_pickle=False)
     except Exception as exc:

@@ -24,13 +24,14 @@ template plus the training frames' mean displacement (``eval --baseline``, the a
 from __future__ import annotations
 
 import json
+import os
 import time
 from typing import Callable, Dict, Optional, Sequence
 
 import numpy as np
 
 from . import _native as nat
-from . import atomic, augment, bake, console, frontends, geometry, training, vocaset
+from . import atomic, augment, bake, console, frontends, geometry, jsonfile, training, vocaset
 from .bake import MEAN_STYLE, resolve_style
 
 #: Degradations of the noise column, in order.
@@ -91,19 +92,22 @@ def lip_vertices(ds: vocaset.VocaSet, lips_path: Optional[str] = None) -> np.nda
     """FLAME's lips mask (from FLAME_masks.json / .pkl) or the corpus's rig lip region."""
     if lips_path:
         if lips_path.endswith(".json"):
-            with open(lips_path) as f:
-                masks = json.load(f)
+            masks = jsonfile.read_json(lips_path, "a JSON file of masks")
         else:
             masks = vocaset.safe_load_pickle(lips_path)
-        if "lips" not in masks:
-            raise ValueError(f"{lips_path}: no 'lips' mask")
-        lips = np.unique(np.asarray(masks["lips"], np.int64))
+        if not isinstance(masks, dict) or "lips" not in masks:
+            raise ValueError(f"{lips_path}: no 'lips' mask (expected an object of vertex index lists)")
+        try:
+            lips = np.unique(np.asarray(masks["lips"], np.int64))
+        except (TypeError, ValueError, OverflowError) as exc:
+            raise ValueError(f"{lips_path}: the 'lips' mask is not a list of vertex indices ({exc})") from None
     elif ds.corpus and ds.corpus.get("lip_vertices"):
         lips = np.asarray(ds.corpus["lip_vertices"], np.int64)
     else:
         raise ValueError(f"{ds.root}: no lip vertices known: pass --lips FLAME_masks.json")
     if lips.size == 0 or lips.min() < 0 or lips.max() >= ds.num_vertices:
-        raise ValueError(f"lip vertex indices do not fit a mesh of {ds.num_vertices} vertices")
+        where = lips_path or os.path.join(ds.root, "corpus.json")
+        raise ValueError(f"{where}: lip vertex indices do not fit a mesh of {ds.num_vertices} vertices")
     return lips
 
 

@@ -16,8 +16,9 @@ time and the test figures); docs/ready-model.md describes both.
 from __future__ import annotations
 
 import hashlib
-import json
 import os
+
+from . import jsonfile
 
 __all__ = ["BUILD_COMMAND", "MODELS_DIR", "READY_MODEL_FILE", "READY_PROVENANCE_FILE", "ReadyModelMissing",
            "file_sha256", "ready_model_path", "ready_provenance", "ready_provenance_path"]
@@ -63,11 +64,7 @@ def ready_provenance() -> dict:
     """The provenance record of the shipped model as a dict (see docs/ready-model.md);
     ValueError when it is not valid JSON."""
     path = ready_provenance_path()
-    try:
-        with open(path, encoding="utf-8") as f:
-            record = json.load(f)
-    except json.JSONDecodeError as exc:
-        raise ValueError(f"{path}: not valid JSON ({exc})") from None
+    record = jsonfile.read_json(path, "valid JSON")
     if not isinstance(record, dict):
         raise ValueError(f"{path}: expected a JSON object, found {type(record).__name__}")
     return record

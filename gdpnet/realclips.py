@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import os
 import re
+import struct
 import wave
 from dataclasses import dataclass, field
 from typing import List, Optional
@@ -152,8 +153,9 @@ def check_wav(path: str) -> float:
     try:
         with wave.open(path, "rb") as w:
             rate, channels, width, frames = w.getframerate(), w.getnchannels(), w.getsampwidth(), w.getnframes()
-    except (wave.Error, EOFError) as exc:
-        raise ValueError(f"{path}: not a PCM WAV file ({exc})") from None
+    except (wave.Error, EOFError, RuntimeError, struct.error, OverflowError) as exc:
+        # wave raises RuntimeError for a chunk that claims more bytes than the file has
+        raise ValueError(f"{path}: not a PCM WAV file ({type(exc).__name__}: {exc})") from None
     if (rate, channels, width) != (SAMPLE_RATE, 1, 2):
         raise ValueError(f"{path}: {rate} Hz, {channels} channel(s), {8 * width}-bit; the clips are "
                          f"{SAMPLE_RATE} Hz mono 16-bit")

@@ -20,11 +20,14 @@ from __future__ import annotations
 
 import os
 import warnings
+import zipfile
+import zlib
 from typing import Callable, Dict, List, Optional, Sequence, Tuple, Union
 
 import numpy as np
 
 from . import deepspeech as _ds
+from .npyfile import check_npy, check_npz
 from .pickles import UnsafePickleError, safe_load_pickle, safe_loads_pickle
 
 __all__ = [
@@ -86,6 +89,25 @@ def _to_int(key, where):
 FeaturesFn = Callable[[np.ndarray, int], np.ndarray]
 
 
+def _check_corpus(corpus, path: str) -> None:
+    """The parts of a synthetic corpus's corpus.json the reader uses: "split" (name ->
+    list of subjects, "train" among them), "fps" (a positive frame rate) and
+    "lip_vertices" (vertex indices), the last two optional. ValueError naming the file."""
+    def bad(what):
+        return ValueError(f"{path}: not a valid corpus description ({what})")
+    if not isinstance(corpus, dict) or not isinstance(corpus.get("split"), dict) or "train" not in corpus["split"]:
+        raise bad("an object with a 'split' object of subject lists, 'train' among them")
+    for name, subjects in corpus["split"].items():
+        if not isinstance(subjects, list) or not all(isinstance(s, str) for s in subjects):
+            raise bad(f"split '{name}' is not a list of subject names")
+    fps = corpus.get("fps", 60.0)
+    if isinstance(fps, bool) or not isinstance(fps, (int, float)) or not 0 < fps < float("inf"):
+        raise bad(f"fps {fps!r} is not a positive frame rate")
+    lips = corpus.get("lip_vertices", [])
+    if not isinstance(lips, list) or not all(isinstance(i, int) and not isinstance(i, bool) for i in lips):
+        raise bad("lip_vertices is not a list of vertex indices")
+
+
 class VocaSet:
     """An opened VOCASET folder.
 
@@ -122,15 +144,11 @@ class VocaSet:
         self.train_subjects = list(TRAIN_SUBJECTS)
         cpath = self._path("corpus.json")
         if os.path.isfile(cpath):
-            import json
+            from .jsonfile import read_json
 
-            try:
-                with open(cpath) as f:
-                    corpus = json.load(f)
-                split = corpus["split"]
-                self.train_subjects = [str(x) for x in split["train"]]
-            except (ValueError, KeyError, TypeError) as exc:
-                raise ValueError(f"{cpath}: not a valid corpus description ({exc})") from exc
+            corpus = read_json(cpath, "a valid corpus description")
+            _check_corpus(corpus, cpath)
+            self.train_subjects = [str(x) for x in corpus["split"]["train"]]
             self.corpus = corpus
 
     def _path(self, f):
@@ -161,9 +179,10 @@ class VocaSet:
             if not os.path.isfile(self._path(RAW_AUDIO_FILE)):
                 raise ValueError(f"{self.root}: missing VOCASET file {RAW_AUDIO_FILE} "
                                  "(needed to compute features from audio)")
-            self._raw_audio = safe_load_pickle(self._path(RAW_AUDIO_FILE))
-            if not isinstance(self._raw_audio, dict):
+            raw = safe_load_pickle(self._path(RAW_AUDIO_FILE))
+            if not isinstance(raw, dict):  # checked before it is kept: a second call must see it too
                 raise ValueError(f"{RAW_AUDIO_FILE}: expected a dict subject -> sentence -> audio")
+            self._raw_audio = raw
         return self._raw_audio
 
     def stored_windows(self, name: str = DEEPSPEECH_FILE) -> dict:
@@ -244,6 +263,9 @@ class VocaSet:
             stored = self.stored_windows(windows_file)
             if subject not in stored:
                 raise ValueError(f"{windows_file}: no subject '{subject}'")
+            if not isinstance(stored[subject], dict):
+                raise ValueError(f"{windows_file}: subject '{subject}' holds {type(stored[subject]).__name__}, "
+                                 "expected a dict sentence -> windows")
             if sentence not in stored[subject]:
                 raise ValueError(f"{windows_file}: subject '{subject}' has no sentence '{sentence}'")
             # VOCA's file holds DeepSpeech windows: their width is checked here too.
@@ -252,16 +274,28 @@ class VocaSet:
         audio = self.raw_audio
         if subject not in audio:
             raise ValueError(f"{RAW_AUDIO_FILE}: no subject '{subject}'")
+        if not isinstance(audio[subject], dict):
+            raise ValueError(f"{RAW_AUDIO_FILE}: subject '{subject}' holds {type(audio[subject]).__name__}, "
+                             "expected a dict sentence -> audio")
         if sentence not in audio[subject]:
             raise ValueError(f"{RAW_AUDIO_FILE}: subject '{subject}' has no sentence '{sentence}'")
         entry = audio[subject][sentence]
         if not isinstance(entry, dict) or "audio" not in entry or "sample_rate" not in entry:
             raise ValueError(f"{RAW_AUDIO_FILE}: {where}: expected {{'audio', 'sample_rate'}}")
-        samples = np.asarray(entry["audio"])
+        try:
+            samples = np.asarray(entry["audio"])
+        except ValueError as exc:  # ragged lists
+            raise ValueError(f"{RAW_AUDIO_FILE}: {where}: audio is not an array ({exc})") from None
         if samples.ndim != 1 or samples.size == 0:
             raise ValueError(f"{RAW_AUDIO_FILE}: {where}: audio has shape {samples.shape}, "
                              "expected non-empty 1-D samples")
-        rate = int(entry["sample_rate"])
+        if not (np.issubdtype(samples.dtype, np.integer) or np.issubdtype(samples.dtype, np.floating)):
+            raise ValueError(f"{RAW_AUDIO_FILE}: {where}: audio of dtype {samples.dtype}, expected numbers")
+        rate = entry["sample_rate"]
+        if isinstance(rate, bool) or not isinstance(rate, (int, float, np.integer, np.floating)) \
+                or not np.isfinite(rate):
+            raise ValueError(f"{RAW_AUDIO_FILE}: {where}: sample rate {rate!r} is not a number")
+        rate = int(rate)
         if rate <= 0:
             raise ValueError(f"{RAW_AUDIO_FILE}: {where}: sample rate {rate}")
         return _ds.check_windows(features_fn(samples, rate), f"features of {where}", feature_dim=None)
@@ -328,6 +362,8 @@ class VocaSet:
         start = 0
         dim = None
         for subj, sent in pairs:
+            if subj not in self.templates:
+                raise ValueError(f"{TEMPLATES_FILE}: no subject '{subj}'")
             rows = self.sentence_rows(subj, sent)
             try:
                 f = self.sentence_features(subj, sent, features_fn, windows_file=windows_file)
@@ -417,13 +453,30 @@ def load_cached_split(cache_dir, split: str, return_info: bool = False):
     for p in (vpath, apath):
         if not os.path.isfile(p):
             raise ValueError(f"{p}: no cached {split} split")
-    vertices = np.load(vpath, mmap_mode="r", allow_pickle=False)
-    with np.load(apath, allow_pickle=False) as z:
-        data = {k: z[k] for k in TRAINER_KEYS if k != "vertices"}
-        info = {"subjects": [str(s) for s in z["subjects"]],
-                "sequences": [(str(a), str(b), int(c), int(d)) for a, b, c, d in
-                              zip(z["seq_subject"], z["seq_sentence"], z["seq_start"], z["seq_frames"])],
-                "warnings": []}
+    check_npy(vpath)
+    members = check_npz(apath)
+    keys = [k for k in TRAINER_KEYS if k != "vertices"] + ["subjects", "seq_subject", "seq_sentence",
+                                                           "seq_start", "seq_frames"]
+    missing = [k for k in keys if k + ".npy" not in members]
+    if missing:
+        raise ValueError(f"{apath}: not a cached split (no array {', '.join(missing)})")
+    damaged = (ValueError, TypeError, OSError, EOFError, zipfile.BadZipFile, zlib.error)
+    try:
+        vertices = np.load(vpath, mmap_mode="r", allow_pickle=False)
+    except damaged as exc:
+        raise ValueError(f"{vpath}: damaged cached {split} vertices ({type(exc).__name__}: {exc})") from None
+    try:
+        with np.load(apath, allow_pickle=False) as z:
+            data = {k: z[k] for k in TRAINER_KEYS if k != "vertices"}
+            info = {"subjects": [str(s) for s in z["subjects"]],
+                    "sequences": [(str(a), str(b), int(c), int(d)) for a, b, c, d in
+                                  zip(z["seq_subject"], z["seq_sentence"], z["seq_start"], z["seq_frames"])],
+                    "warnings": []}
+    except damaged as exc:
+        raise ValueError(f"{apath}: damaged cached {split} split ({type(exc).__name__}: {exc})") from None
+    if vertices.ndim != 3 or data["features"].ndim != 3:
+        raise ValueError(f"{vpath}: cached vertices {vertices.shape} and features {data['features'].shape} "
+                         "are not (F, N, 3) and (F, 16, D)")
     data["vertices"] = vertices
     if vertices.shape[0] != data["features"].shape[0]:
         raise ValueError(f"{vpath}: {vertices.shape[0]} frames but the cached features have "

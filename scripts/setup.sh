@@ -5,7 +5,7 @@ set -euo pipefail
 PKGS=(
   build-essential cmake ninja-build pkg-config binutils curl ca-certificates git xz-utils
   libeigen3-dev libopenmesh-dev libgtest-dev nlohmann-json3-dev
-  pybind11-dev python3-dev python3-numpy python3-pytest python3-setuptools python3-pip
+  pybind11-dev python3-dev python3-numpy python3-pytest python3-setuptools python3-pip python3-venv
   libsndfile1-dev libsoxr-dev libespeak-ng-dev espeak-ng-data ffmpeg
   festival festlex-cmu festlex-poslex festvox-kallpc16k festvox-kdlpc16k festvox-us-slt-hts flite
   blender python3-matplotlib xvfb xauth

@@ -98,6 +98,17 @@ def test_constrained_variant_needs_the_topology(tiny, tmp_path, capsys):
     assert not os.path.exists(tmp_path / "m.safetensors")
 
 
+def test_a_damaged_lips_mask_file_is_a_value_error_naming_it(tiny, tmp_path):
+    ds = vocaset.VocaSet(tiny)
+    p = tmp_path / "masks.json"
+    for text, problem in (("", "not a JSON file of masks"), ("[1, 2]", "no 'lips' mask"),
+                          ('{"lips": [[1, 2], [3]]}', "not a list of vertex indices"),
+                          ('{"lips": [-1]}', "do not fit"), (b"\xff{}", "not a JSON file of masks")):
+        p.write_bytes(text if isinstance(text, bytes) else text.encode())
+        with pytest.raises(ValueError, match=f"masks.json.*{problem}"):
+            experiment.lip_vertices(ds, str(p))
+
+
 def test_lips_mask_file(tiny, tmp_path, shared_dir):
     ds = vocaset.VocaSet(tiny)
     p = tmp_path / "masks.json"

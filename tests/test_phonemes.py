@@ -230,3 +230,11 @@ def test_speak_refuses_a_phoneme_file_in_a_missing_folder(tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert rc == 2 and len(err) == 1 and "gdpnet speak: error:" in err[0] and "does not exist" in err[0]
     assert not wav.exists()
+
+
+def test_read_phonemes_refuses_json_python_cannot_hold_naming_the_file(tmp_path):
+    p = tmp_path / "deep.json"
+    for data, problem in (("[" * 5000 + "]" * 5000, "nested deeper"), ("1" * 5000, "digits")):
+        p.write_text(data)
+        with pytest.raises(ValueError, match=f"deep.json is not a JSON phoneme file.*{problem}"):
+            phonemes.read_phonemes(str(p))

@@ -239,3 +239,12 @@ def test_the_addon_zips_carry_the_ready_model(tmp_path):
         assert w.read("gdpnet/models/ready.safetensors") == want
         record = json.loads(w.read("gdpnet/models/ready.json"))
     assert record["model"]["sha256"] == ready.file_sha256(SHIPPED)
+
+
+def test_a_damaged_provenance_record_is_a_value_error_naming_it(tmp_path, monkeypatch):
+    monkeypatch.setattr(ready, "MODELS_DIR", str(tmp_path))
+    record = tmp_path / ready.READY_PROVENANCE_FILE
+    for data in (b'{"format": "\xff"}', b"{", b"[1]"):
+        record.write_bytes(data)
+        with pytest.raises(ValueError, match="ready.json"):
+            ready.ready_provenance()

@@ -159,6 +159,18 @@ def test_a_missing_or_damaged_alignment_is_a_value_error_naming_the_file(tmp_pat
         alignment.read_alignment(str(wrong))
 
 
+def test_an_alignment_with_a_malformed_entry_is_refused_naming_the_file(tmp_path):
+    wrong = tmp_path / "wrong.json"
+    for change, problem in ((lambda d: d["silences"][0].pop("label"), "silence 0 must be an object"),
+                            (lambda d: d.update(frame_s=[1]), "frame_s"),
+                            (lambda d: d.update(frame_s=-0.01), "frame_s")):
+        doc = _alignment().to_json()
+        change(doc)
+        wrong.write_text(json.dumps(doc))
+        with pytest.raises(alignment.AlignmentError, match=f"wrong.json: {problem}"):
+            alignment.read_alignment(str(wrong))
+
+
 def test_boundary_difference_matches_phones_in_order(tmp_path):
     ref = tmp_path / "u.phone.json"
     ref.write_text(json.dumps({"b": 0, "d": 1, "t": "ma", "w": [
@@ -216,6 +228,18 @@ def test_check_wav_refuses_another_format(tmp_path):
     path = write_tone_wav(tmp_path / "t.wav", seconds=0.2, rate=22050)
     with pytest.raises(ValueError, match="22050 Hz"):
         realclips.check_wav(path)
+
+
+def test_check_wav_refuses_a_chunk_longer_than_the_file(tmp_path):
+    from conftest import write_tone_wav
+
+    path = write_tone_wav(tmp_path / "t.wav", seconds=0.1, rate=16000)
+    data = bytearray(open(path, "rb").read())
+    fmt = data.index(b"fmt ")
+    bad = data[:fmt] + b"LIST" + (1 << 30).to_bytes(4, "little") + b"junk"  # an unknown chunk past the end
+    (tmp_path / "bad.wav").write_bytes(bytes(bad))
+    with pytest.raises(ValueError, match="bad.wav: not a PCM WAV file"):
+        realclips.check_wav(str(tmp_path / "bad.wav"))
 
 
 # --- the commands -----------------------------------------------------------------------

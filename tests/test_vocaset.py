@@ -1,5 +1,6 @@
 """VOCASET reader, restricted unpickler and DeepSpeech windows (gdpnet.vocaset, gdpnet.deepspeech)."""
 import io
+import json
 import os
 import pickle
 import struct
@@ -496,3 +497,180 @@ def test_logits_to_windows_counts_and_padding():
     bad[2, 3] = np.inf
     with pytest.raises(ValueError, match="non-finite"):
         ds.logits_to_windows(bad)
+
+
+# ----------------------------------------------------------------------------------------
+# Hostile and damaged files (fuzz/python/regressions/ holds the inputs the fuzzer found)
+
+def test_unpickler_refusals_of_codecs_and_bytes_name_the_file(tmp_path):
+    p = tmp_path / "t.pkl"
+    p.write_bytes(b"\x80\x02c_codecs\nencode\nX\x01\x00\x00\x00aX\x06\x00\x00\x00latin0\x86R.")
+    with pytest.raises(vs.UnsafePickleError, match=r"t\.pkl: refused _codecs\.encode"):
+        vs.safe_load_pickle(str(p))
+    with pytest.raises(vs.UnsafePickleError, match=r"t\.pkl: refused builtins\.bytes"):
+        vs.safe_loads_pickle(b"\x80\x02c__builtin__\nbytes\nK\x05\x85R.", "t.pkl")
+
+
+@pytest.mark.parametrize("opcode", [b"\x8e", b"\x8d", b"\x96"])  # BINBYTES8, BINUNICODE8, BYTEARRAY8
+@pytest.mark.parametrize("in_memory", [True, False])
+def test_unpickler_refuses_a_length_past_the_file_without_allocating_it(tmp_path, monkeypatch, opcode, in_memory):
+    import tracemalloc
+
+    from gdpnet import pickles
+
+    monkeypatch.setattr(pickles, "IN_MEMORY_BYTES", 1 << 20 if in_memory else 0)  # 0: bounded reads
+    p = tmp_path / "big.pkl"
+    p.write_bytes(b"\x80\x04" + opcode + (1 << 40).to_bytes(8, "little") + b"abc.")
+    tracemalloc.start()
+    try:
+        with pytest.raises(ValueError, match="big.pkl: not a readable pickle") as err:
+            vs.safe_load_pickle(str(p))
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert not isinstance(err.value.__cause__, MemoryError)
+    assert peak < 1 << 20
+
+
+def test_unpickler_memo_index_does_not_size_a_table():
+    import tracemalloc
+
+    data = b"\x80\x02K\x01r" + (0x0FFFFFFF).to_bytes(4, "little") + b"."  # LONG_BINPUT 268435455
+    tracemalloc.start()
+    try:
+        assert vs.safe_loads_pickle(data) == 1
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert peak < 1 << 20, f"{peak} bytes for a {len(data)}-byte pickle"
+
+
+def test_build_split_refuses_a_sentence_of_a_subject_without_template(tmp_path):
+    root = str(tmp_path / "v")
+    make_vocaset(root)
+    templates = vs.safe_load_pickle(os.path.join(root, vs.TEMPLATES_FILE))
+    subj = vs.TRAIN_SUBJECTS[0]
+    del templates[subj]
+    write_pickle(os.path.join(root, vs.TEMPLATES_FILE), templates)
+    with pytest.raises(ValueError, match=f"templates.pkl: no subject '{subj}'"):
+        vs.VocaSet(root).build_split("train", sentences=[(subj, "sentence01")])
+
+
+def _npy_with_header(header: str, payload: bytes = b"\0" * 64) -> bytes:
+    header = header + " " * (117 - len(header)) + "\n"
+    return b"\x93NUMPY\x01\x00" + len(header).to_bytes(2, "little") + header.encode("latin1") + payload
+
+
+def test_deepspeech_npy_refuses_an_absurd_header_shape_before_allocating(tmp_path):
+    import tracemalloc
+
+    p = tmp_path / "w.npy"
+    p.write_bytes(_npy_with_header("{'descr': '<f4', 'fortran_order': False, 'shape': (10000000, 16, 29), }"))
+    tracemalloc.start()
+    try:
+        with pytest.raises(ValueError, match=r"w\.npy: the header's shape \(10000000, 16, 29\).* needs"):
+            ds.load_windows_npy(str(p))
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert peak < 1 << 20
+    p.write_bytes(_npy_with_header("{'descr': '<f4', 'fortran_order': False, 'shape': (1, 16, 29"))
+    with pytest.raises(ValueError, match=r"w\.npy: not a readable \.npy array \(damaged header"):
+        ds.load_windows_npy(str(p))
+
+
+def test_cached_split_refuses_damaged_files_naming_them(tmp_path, full):
+    cache = tmp_path / "cache"
+    vs.VocaSet(full[0]).build_split("val", None, cache_dir=str(cache))
+    vpath, apath = cache / "val_vertices.npy", cache / "val_arrays.npz"
+    good_v, good_a = vpath.read_bytes(), apath.read_bytes()
+    vpath.write_bytes(_npy_with_header("{'descr': '<f4', 'fortran_order': False, 'shape': (3, 4, 3"))
+    with pytest.raises(ValueError, match="val_vertices.npy: not a readable .npy array"):
+        vs.load_cached_split(str(cache), "val")
+    vpath.write_bytes(good_v)
+    apath.write_bytes(good_a[:100])
+    with pytest.raises(ValueError, match="val_arrays.npz: not a readable .npz archive"):
+        vs.load_cached_split(str(cache), "val")
+    np.savez(str(apath), features=np.zeros((2, 16, 29), np.float32))
+    with pytest.raises(ValueError, match="val_arrays.npz: not a cached split"):
+        vs.load_cached_split(str(cache), "val")
+
+
+def test_corpus_json_nested_too_deep_is_refused_naming_it(voca):
+    root = voca[0]
+    with open(os.path.join(root, "corpus.json"), "w") as f:
+        f.write("[" * 5000 + "]" * 5000)
+    with pytest.raises(ValueError, match="corpus.json is not a valid corpus description.*nested deeper"):
+        vs.VocaSet(root)
+
+
+def test_unpickler_refuses_tuples_nested_deeper_than_hashing_survives():
+    from gdpnet import pickles
+
+    def nested(depth):  # {((...(1,)...),): 1}: TUPLE1 once per level, then the key is hashed
+        return b"\x80\x02}K\x01" + b"\x85" * depth + b"K\x01s."
+    assert len(next(iter(vs.safe_loads_pickle(nested(pickles.MAX_NESTING))))) == 1
+    for depth in (pickles.MAX_NESTING + 1, 1_000_000):  # a million levels overflowed the C stack
+        with pytest.raises(vs.UnsafePickleError, match="nested more than"):
+            vs.safe_loads_pickle(nested(depth))
+    with pytest.raises(vs.UnsafePickleError, match="nested more than"):
+        vs.safe_loads_pickle(b"\x80\x04" + b"(" * 1000 + b"\x91" * 1000 + b".")  # frozensets
+
+
+def test_unpickler_refuses_an_allowed_global_as_data(tmp_path):
+    """The allow-list's classes and functions may only be called while unpickling, not be
+    part of the result (a pickle of {'a': numpy.ndarray})."""
+    with pytest.raises(vs.UnsafePickleError, match=r"g\.pkl: holds a builtins\.type"):
+        vs.safe_loads_pickle(b"\x80\x02}X\x01\x00\x00\x00acnumpy\nndarray\ns.", "g.pkl")
+    with pytest.raises(vs.UnsafePickleError, match="holds a"):
+        vs.safe_loads_pickle(b"\x80\x02]cnumpy.core.multiarray\n_reconstruct\na.", "g.pkl")
+    cyclic = vs.safe_loads_pickle(b"\x80\x02]q\x00h\x00a.")  # a list holding itself is plain data
+    assert cyclic[0] is cyclic
+
+
+def test_large_pickle_files_are_read_in_bounded_reads(tmp_path, monkeypatch):
+    from gdpnet import pickles
+
+    obj = {"s": {"sentence01": {"audio": np.arange(40, dtype=np.int16), "sample_rate": 16000}}}
+    p = tmp_path / "a.pkl"
+    write_pickle(str(p), obj)
+    monkeypatch.setattr(pickles, "IN_MEMORY_BYTES", 0)
+    np.testing.assert_array_equal(vs.safe_load_pickle(str(p))["s"]["sentence01"]["audio"], np.arange(40))
+
+
+def test_damaged_audio_pickles_are_refused_on_every_call(voca):
+    root = voca[0]
+    subj, sent = vs.TRAIN_SUBJECTS[0], "sentence01"
+    feats = lambda samples, rate: np.zeros((2, 16, 3), np.float32)  # noqa: E731
+    write_pickle(os.path.join(root, vs.RAW_AUDIO_FILE), 7)
+    v = vs.VocaSet(root)
+    for _ in range(2):  # the refused pickle is not kept for the second call
+        with pytest.raises(ValueError, match="raw_audio_fixed.pkl: expected a dict"):
+            v.sentence_features(subj, sent, feats)
+    for entry, problem in ((5, f"subject '{subj}' holds int"),
+                           ({sent: {"audio": np.ones(10), "sample_rate": "fast"}}, "sample rate 'fast'"),
+                           ({sent: {"audio": np.ones(10), "sample_rate": float("inf")}}, "sample rate inf"),
+                           ({sent: {"audio": np.array(["a", "b"]), "sample_rate": 16000}}, "dtype <U1")):
+        write_pickle(os.path.join(root, vs.RAW_AUDIO_FILE), {subj: entry}, py2=False)
+        with pytest.raises(ValueError, match=f"raw_audio_fixed.pkl: .*{problem}"):
+            vs.VocaSet(root).sentence_features(subj, sent, feats)
+    write_pickle(os.path.join(root, vs.DEEPSPEECH_FILE), {subj: 3}, py2=False)
+    with pytest.raises(ValueError, match=f"processed_audio_deepspeech.pkl: subject '{subj}' holds int"):
+        vs.VocaSet(root).sentence_features(subj, sent)
+
+
+def test_corpus_json_of_another_form_is_refused_naming_it(voca):
+    root = voca[0]
+    subj = vs.TRAIN_SUBJECTS[0]
+    good = {"split": {"train": [subj], "val": [], "test": []}, "fps": 60.0, "lip_vertices": [0, 1]}
+    for change, problem in (({"fps": [60]}, "fps"), ({"fps": float("inf")}, "fps"), ({"fps": -5}, "fps"),
+                            ({"split": {"train": [subj], "val": 3}}, "split 'val'"),
+                            ({"split": [subj]}, "'split' object"),
+                            ({"lip_vertices": [[1, 2]]}, "lip_vertices")):
+        with open(os.path.join(root, "corpus.json"), "w") as f:
+            json.dump(dict(good, **change), f)
+        with pytest.raises(ValueError, match=f"corpus.json: not a valid corpus description.*{problem}"):
+            vs.VocaSet(root)
+    with open(os.path.join(root, "corpus.json"), "w") as f:
+        json.dump(good, f)
+    assert vs.VocaSet(root).train_subjects == [subj]

@@ -158,11 +158,16 @@ def _clips(args):
         except OSError as exc:
             raise B.BakeError(f"--list {args.list}: {exc.strerror}") from None
         base = os.path.dirname(os.path.abspath(args.list))
+        listed = 0
         for ln in lines:
             if ln and not ln.startswith("#"):
                 path = ln if os.path.isabs(ln) else os.path.join(base, ln)
                 kind = "features" if os.path.splitext(ln)[1].lower() in B.FEATURE_EXTENSIONS else "audio"
                 clips.append((path, kind))
+                listed += 1
+        if not listed:
+            raise B.BakeError(f"--list {args.list} names no clips (one audio or feature file a line, "
+                              "'#' starts a comment)")
     if not clips:
         raise B.BakeError("no input: give --audio, --features, --batch-dir or --list")
     return clips
