@@ -133,6 +133,23 @@ def test_per_frame_at_ntsc_rate_onto_an_object_of_a_blend(tmp):
     check_saved(out, "head", expected(FX("speech.wav"), 30000 / 1001, head, [0.5, 0, 0.5]), 1, tmp)
 
 
+def test_a_scene_never_runs_its_own_python(tmp):
+    """--scene opens a .blend without running its scripts, even where the preferences allow
+    it: the same file, opened as Blender does by default with them allowed, runs its payload."""
+    helper = os.path.join(HERE, "untrusted_scene.py")
+    scene, marker = os.path.join(tmp, "untrusted.blend"), os.path.join(tmp, "payload_ran")
+    r = run_script(helper, ["make", scene, marker])
+    check(r.returncode == 0 and os.path.isfile(scene), "could not make the scene", r)
+    r = run_script(helper, ["open", scene])
+    check(r.returncode == 0 and os.path.isfile(marker), "the payload does not run when scripts are allowed", r)
+    os.remove(marker)
+    out = os.path.join(tmp, "from_untrusted.blend")
+    r = run_script(helper, ["bake", "--scene", scene, "--model", FX("head.safetensors"), "--audio", FX("short1.wav"),
+                            "--mesh", FX("head.ply"), "--out", out])
+    check(r.returncode == 0 and os.path.isfile(out), "the bake from the scene failed", r)
+    check(not os.path.exists(marker), "the scene's Python ran during the bake", r)
+
+
 def test_batch_dir_and_list(tmp):
     clips = os.path.join(tmp, "clips")
     os.makedirs(clips)

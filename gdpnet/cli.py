@@ -11,19 +11,19 @@ Exit status, the same for every command:
     0    done
     1    failed: an unexpected error. One line "gdpnet CMD: failed: <error>" on stderr; with
          the environment variable GDPNET_DEBUG set (to anything but 0) the traceback too.
-         An output that cannot be written (gdpnet.atomic.WriteError: a full disk, a
-         read-only folder) is one line "gdpnet CMD: failed: cannot write PATH: REASON"; the
-         file at PATH is then as it was. ``check`` also exits 1 when one of its checks fails.
-    2    refused input. One line "gdpnet CMD: error: <problem>" on stderr: a bad argument,
-         a missing, unreadable or damaged file, an input a format reader or the bake refuses
-         (ValueError: FormatError, BakeError, ...), a build without a speech synthesiser
-         asked to speak.
+         ``check`` also exits 1 when one of its checks fails.
+    2    refused input or output. One line "gdpnet CMD: error: <problem>" on stderr: a bad
+         argument, a missing, unreadable or damaged file, an input a format reader or the
+         bake refuses (ValueError: FormatError, BakeError, ...), a build without a speech
+         synthesiser asked to speak, an output that cannot be written (a full disk, a
+         read-only or missing folder: "cannot write PATH: REASON", from the Python writers,
+         gdpnet.atomic.WriteError, and the native ones alike; the file at PATH is then as
+         it was).
     130  cancelled (Ctrl+C, or gdpnet.Cancelled).
 """
 from __future__ import annotations
 
 import argparse
-import errno
 import json
 import os
 import sys
@@ -43,7 +43,8 @@ REFUSED = (ValueError, FileNotFoundError, FileExistsError, IsADirectoryError, No
            PermissionError, synth.SpeechUnavailable)
 
 EPILOG = ("exit status: 0 done, 1 failed (an unexpected error; set GDPNET_DEBUG=1 for its traceback), "
-          "2 refused input (bad arguments or files; one line 'gdpnet CMD: error: ...'), 130 cancelled")
+          "2 refused input or output (bad arguments or files, an output that cannot be written; one line "
+          "'gdpnet CMD: error: ...'), 130 cancelled")
 
 
 # --- the small commands -----------------------------------------------------------------
@@ -349,10 +350,8 @@ def main(argv=None) -> int:
         console.say(f"{label}: cancelled")
         return EXIT_CANCELLED
     except atomic.WriteError as exc:  # the previous file at exc.path is kept
-        console.end_line()
-        refused = exc.errno in (errno.ENOENT, errno.ENOTDIR, errno.EISDIR)  # a bad --out
-        console.say(f"{label}: {'error' if refused else 'failed'}: {_one_line(exc)}")
-        return EXIT_REFUSED if refused else EXIT_FAILED
+        console.say(f"{label}: error: {_one_line(exc)}")
+        return EXIT_REFUSED
     except REFUSED as exc:
         console.say(f"{label}: error: {_one_line(exc)}")
         if _debug():

@@ -146,11 +146,10 @@ def _command(*argv, cwd=None):
 
 
 def _one_line_refusal(rc, err, command, path):
-    """Exit status not 0, no traceback, one line "COMMAND: error: ..." or "COMMAND: failed: ..."
-    naming ``path`` and the full disk (progress lines aside)."""
-    lines = [ln for ln in err.replace("\r", "\n").splitlines()
-             if ln.startswith((f"{command}: error:", f"{command}: failed:"))]
-    assert rc != 0 and "Traceback" not in err, err
+    """Exit status 2 (refused output), no traceback, one line "COMMAND: error: ..." naming
+    ``path`` and the full disk (progress lines aside)."""
+    lines = [ln for ln in err.replace("\r", "\n").splitlines() if ln.startswith(f"{command}: error:")]
+    assert rc == 2 and "Traceback" not in err, err
     assert len(lines) == 1 and str(path) in lines[0] and NO_SPACE in lines[0], err
 
 

@@ -291,7 +291,9 @@ def open_scene(path):
     if not os.path.isfile(path):
         raise B.BakeError(f"--scene {path} does not exist")
     try:
-        bpy.ops.wm.open_mainfile(filepath=os.path.abspath(path), load_ui=False)
+        # use_scripts=False: a scene from elsewhere never runs its own Python (text blocks
+        # registered to run, driver expressions), whatever the Blender preferences allow
+        bpy.ops.wm.open_mainfile(filepath=os.path.abspath(path), load_ui=False, use_scripts=False)
     except RuntimeError as exc:
         msg = str(exc).strip().splitlines()[-1] if str(exc).strip() else "unreadable"
         raise B.BakeError(f"--scene {path} cannot be opened as a .blend file ({msg})") from None
@@ -375,6 +377,8 @@ def run(args, log, warn):
                               start_frame=args.start_frame, scene=scene, add_sound=not args.no_sound,
                               fit_range=not args.keep_range, pack_audio=args.pack_audio,
                               threads=args.threads, progress=progress)
+            blend = os.path.join(out, stem + ".blend") if batch else out
+            _save_blend(blend, B)  # a folder that fills up fails this clip, with its message
         except B.BakeError as exc:
             if not args.quiet:
                 print(file=sys.stderr)
@@ -387,8 +391,6 @@ def run(args, log, warn):
             print(file=sys.stderr)
         for w in rec["warnings"]:
             warn(w)
-        blend = os.path.join(out, stem + ".blend") if batch else out
-        _save_blend(blend, B)
         if args.alembic:
             _alembic(obj, scene, rec, os.path.join(args.alembic, stem + ".abc") if batch else args.alembic, warn)
         png = None
