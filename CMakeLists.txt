@@ -16,6 +16,9 @@ option(GDPNET_NATIVE_ARCH "Optimise for this machine's CPU (-march=native); turn
 option(GDPNET_BUILD_TESTS "Build the GoogleTest suites" ON)
 option(GDPNET_BUILD_PYTHON "Build the pybind11 module gdpnet._native" ON)
 option(GDPNET_WITH_ESPEAK "Speech synthesis through espeak-ng (gdpnet.synthesize, the synthetic corpus)" ON)
+# Fuzz targets with libFuzzer, ASan and UBSan (clang only; scripts/fuzz.sh builds them in
+# build-fuzz/). The normal build replays their corpora instead (fuzz/CMakeLists.txt).
+option(GDPNET_FUZZ "Build the libFuzzer targets of fuzz/ (clang)" OFF)
 # The distributable module (scripts/build_portable.sh): every dependency comes from
 # GDPNET_DEPS_PREFIX and GDPNET_HEADERS_DIR, built for the portable target by that script,
 # and the module exports nothing but PyInit__native. See docs/portable.md.
@@ -64,4 +67,7 @@ if(GDPNET_BUILD_TESTS)
   enable_testing()
   add_subdirectory(cpp_tests)
   add_subdirectory(blender_tests)
+endif()
+if(GDPNET_BUILD_TESTS OR GDPNET_FUZZ)
+  add_subdirectory(fuzz)
 endif()

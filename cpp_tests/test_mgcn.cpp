@@ -410,6 +410,20 @@ TEST(MGCN, RefusesBadInputAndCancels) {
   EXPECT_THROW(MGCN(bad, s.h, 0), InvalidArgument);
 }
 
+TEST(MGCN, ConfigJsonRefusesIntegersOutsideTheIntRange) {
+  // 2^32 + 2 would otherwise wrap to 2 and pass validation as a different config.
+  EXPECT_EQ(MGCNConfig::from_json(R"({"latent": 2, "orders": [1], "filters": [8]})", "c").latent, 2);
+  for (const char* text : {R"({"latent": 4294967298})", R"({"orders": [4294967297]})",
+                           R"({"filters": [-4294967288]})", R"({"decoder_order": 18446744073709551615})"}) {
+    try {
+      MGCNConfig::from_json(text, "cfg");
+      ADD_FAILURE() << "accepted " << text;
+    } catch (const FormatError& e) {
+      EXPECT_NE(std::string(e.what()).find("int range"), std::string::npos) << e.what();
+    }
+  }
+}
+
 TEST(MGCN, LoaderRefusesTruncatedAndLyingFiles) {
   SmallSetup s;
   MGCN m(s.cfg, s.h, 1);

@@ -207,3 +207,23 @@ TEST(ModelFile, TruncatedCorruptedAndLyingFilesAreRefused) {
   expect_refused(with([](st::File& g) { g.tensors["dec.fc2.weight"].data[3] = std::nanf(""); }), "non-finite");
   EXPECT_THROW(Model::load(temp_path("missing.safetensors")), FormatError);
 }
+
+TEST(ModelFile, HugeConfigIsRefusedBeforeAllocating) {
+  // A config within ModelConfig's limits whose layout needs 3e12 floats (12 TB): the
+  // file's tensors refuse it before anything is allocated from it (no std::bad_alloc).
+  const std::string good = temp_path("good_huge.safetensors");
+  fixture().model->save(good);
+  st::File f = st::read_file(good);
+  ModelConfig c = fixture().model->config();
+  c.num_vertices = 10'000'000;
+  c.num_coeffs = 100'000;
+  f.metadata["config"] = model_config_to_json(c);
+  const std::string bad = temp_path("huge_config.safetensors");
+  st::write_file(bad, f);
+  try {
+    Model::load(bad);
+    ADD_FAILURE() << "loaded a model whose config disagrees with its tensors";
+  } catch (const FormatError& e) {
+    EXPECT_NE(std::string(e.what()).find("the config needs"), std::string::npos) << e.what();
+  }
+}

@@ -125,6 +125,58 @@ TEST(Trainer, CorruptCheckpointIsRefused) {
   EXPECT_THROW(Trainer::resume(temp_path("does_not_exist.ckpt")), FormatError);
 }
 
+TEST(Trainer, CheckpointStateCountersMustBeIntegersInRange) {
+  // A float counter (1e30) would be converted to int with undefined behaviour, a huge
+  // unsigned one would wrap: both are refused, naming the counter.
+  const std::string path = temp_path("state.ckpt");
+  checkpointed_toy(9, path);
+  const st::File good = st::read_file(path);
+  const nlohmann::json state = nlohmann::json::parse(good.metadata.at("state"));
+  const nlohmann::json stats = {{"epoch", -1e300}, {"loss", 0}, {"position", 0}, {"velocity", 0}, {"constraint", 0},
+                                {"val_loss", 0}, {"val_position", 0}, {"val_velocity", 0}, {"seconds", 0}};
+  auto with = [&](const char* key, const nlohmann::json& value) {
+    nlohmann::json s = state;
+    s[key] = value;
+    return s;
+  };
+  const std::vector<std::pair<std::string, nlohmann::json>> cases = {
+      {"'epoch'", with("epoch", 1e30)},
+      {"'step_in_epoch'", with("step_in_epoch", 18446744073709551615ull)},
+      {"'global_step'", with("global_step", 2.5)},
+      {"'epoch'", with("history", nlohmann::json::array({stats}))}};
+  for (const auto& [needle, bad_state] : cases) {
+    st::File f = good;
+    f.metadata["state"] = bad_state.dump();
+    st::write_file(path, f);
+    try {
+      Trainer::resume(path);
+      ADD_FAILURE() << "resumed a checkpoint with state " << bad_state.dump();
+    } catch (const FormatError& e) {
+      const std::string msg = e.what();
+      EXPECT_NE(msg.find(needle + " must be an integer in range"), std::string::npos) << msg;
+    }
+  }
+}
+
+TEST(Trainer, HugeConfigInCheckpointIsRefusedBeforeAllocating) {
+  // The trainer would allocate four buffers of layout.total() floats (3e12 here) from
+  // the config; the checkpoint's tensors refuse it first (FormatError, no std::bad_alloc).
+  const std::string path = temp_path("huge.ckpt");
+  checkpointed_toy(8, path);
+  st::File f = st::read_file(path);
+  ModelConfig c = toy_config();
+  c.num_vertices = 10'000'000;
+  c.num_coeffs = 100'000;
+  f.metadata["config"] = model_config_to_json(c);
+  st::write_file(path, f);
+  try {
+    Trainer::resume(path);
+    ADD_FAILURE() << "resumed a checkpoint whose config disagrees with its tensors";
+  } catch (const FormatError& e) {
+    EXPECT_NE(std::string(e.what()).find("the config needs"), std::string::npos) << e.what();
+  }
+}
+
 TEST(Trainer, BadDataNamesTheProblem) {
   ModelConfig mc = toy_config();
   TrainConfig tc = quick_config(1);

@@ -9,6 +9,7 @@ PKGS=(
   libsndfile1-dev libsoxr-dev libespeak-ng-dev espeak-ng-data ffmpeg
   festival festlex-cmu festlex-poslex festvox-kallpc16k festvox-kdlpc16k festvox-us-slt-hts flite
   blender python3-matplotlib xvfb xauth
+  clang libclang-rt-14-dev libomp-14-dev
 )
 missing=()
 for p in "${PKGS[@]}"; do

@@ -9,6 +9,8 @@
 #   4. scripts/build_portable.sh the distributable module and wheel (toolchain and
 #                               third-party builds cached in ~/.cache/gdpnet), which the
 #                               extension, zip and isolation tests install
+#   5. scripts/fuzz.sh --smoke  the libFuzzer targets (clang, ASan, UBSan; build-fuzz/), a
+#                               few seconds each; fails on any crash, leak or timeout
 # Extra arguments go to ctest (e.g. -L bpy-5.0, -R python).
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -16,4 +18,5 @@ bash scripts/setup.sh
 bash scripts/bpy_envs.sh
 bash scripts/build.sh
 bash scripts/build_portable.sh
+bash scripts/fuzz.sh --smoke
 ctest --test-dir "${BUILD_DIR:-build}" --output-on-failure -j "${JOBS:-$(nproc)}" "$@"

@@ -20,6 +20,13 @@ void put_params(st::File& f, const ParamLayout& layout, const std::string& prefi
 void take_params(const st::File& f, const ParamLayout& layout, const std::string& prefix,
                  float* buf, const std::string& what);
 
+/// Checks, copying nothing, that tensor `prefix + name` of every present parameter of
+/// `layout` is in `f` with the layout's shape (the errors of take_params). Readers call
+/// it before allocating buffers of layout.total() floats, so that a config claiming
+/// huge sizes is refused by the file's real tensors instead of being allocated.
+void check_params(const st::File& f, const ParamLayout& layout, const std::string& prefix,
+                  const std::string& what);
+
 /// The same for an explicit list of tensors (e.g. the MGCN's layout).
 void put_params(st::File& f, const std::vector<ParamInfo>& tensors, const std::string& prefix, const float* buf);
 void take_params(const st::File& f, const std::vector<ParamInfo>& tensors, const std::string& prefix,

@@ -14,6 +14,8 @@
 #include <chrono>
 #include <cmath>
 #include <exception>
+#include <limits>
+#include <optional>
 #include <random>
 #include <set>
 
@@ -52,20 +54,32 @@ MGCNConfig MGCNConfig::from_json(const std::string& text, const std::string& wha
   for (auto it = j.begin(); it != j.end(); ++it)
     if (!known.count(it.key())) throw FormatError(what + ": unknown field '" + it.key() + "'");
   MGCNConfig c;
+  // An integer that fits in int, or nullopt (a larger one would wrap into a valid size).
+  auto as_int = [](const json& e) -> std::optional<int> {
+    if (!e.is_number_integer()) return std::nullopt;
+    if (e.is_number_unsigned())
+      return e.get<uint64_t>() <= uint64_t(std::numeric_limits<int>::max()) ? std::optional<int>(int(e.get<uint64_t>()))
+                                                                            : std::nullopt;
+    const int64_t v = e.get<int64_t>();
+    if (v < std::numeric_limits<int>::min() || v > std::numeric_limits<int>::max()) return std::nullopt;
+    return int(v);
+  };
   auto ints = [&](const char* key, std::vector<int>& out) {
     if (!j.contains(key)) return;
     const json& v = j[key];
     if (!v.is_array()) throw FormatError(what + ": field '" + key + "' must be a list of integers");
     out.clear();
     for (const json& e : v) {
-      if (!e.is_number_integer()) throw FormatError(what + ": field '" + key + "' must be a list of integers");
-      out.push_back(e.get<int>());
+      const std::optional<int> x = as_int(e);
+      if (!x) throw FormatError(what + ": field '" + key + "' must be a list of integers in the int range");
+      out.push_back(*x);
     }
   };
   auto integer = [&](const char* key, int& out) {
     if (!j.contains(key)) return;
-    if (!j[key].is_number_integer()) throw FormatError(what + ": field '" + key + "' must be an integer");
-    out = j[key].get<int>();
+    const std::optional<int> x = as_int(j[key]);
+    if (!x) throw FormatError(what + ": field '" + key + "' must be an integer in the int range");
+    out = *x;
   };
   ints("orders", c.orders);
   ints("filters", c.filters);

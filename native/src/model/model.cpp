@@ -57,6 +57,19 @@ void take_params(const st::File& f, const ParamLayout& layout, const std::string
   take_params(f, present_tensors(layout), prefix, buf, what);
 }
 
+void check_params(const st::File& f, const ParamLayout& layout, const std::string& prefix,
+                  const std::string& what) {
+  for (int i : layout.present()) {
+    const ParamInfo& p = layout[i];
+    const std::string name = prefix + p.name;
+    auto it = f.tensors.find(name);
+    if (it == f.tensors.end()) throw FormatError(what + ": tensor '" + name + "' is missing");
+    if (it->second.shape != p.shape)
+      throw FormatError(what + ": tensor '" + name + "' has shape " + shape_str(it->second.shape) +
+                        ", the config needs " + shape_str(p.shape));
+  }
+}
+
 void put_params(st::File& f, const std::vector<ParamInfo>& tensors, const std::string& prefix, const float* buf) {
   for (const ParamInfo& p : tensors)
     f.tensors[prefix + p.name] = st::Tensor{p.shape, std::vector<float>(buf + p.offset, buf + p.offset + p.size)};
@@ -300,6 +313,8 @@ Model Model::load(const std::string& path) {
     throw FormatError(what + ": " + std::to_string(names.size()) + " identity names but the config has " +
                       std::to_string(cfg.num_identities) + " identities");
   const ParamLayout layout(cfg);
+  // The config's sizes are checked against the file's tensors before they size anything.
+  detail::check_params(f, layout, "", what);
   std::vector<float> params(size_t(layout.total()));
   detail::take_params(f, layout, "", params.data(), what);
   std::set<std::string> expected{"norm.mean", "norm.std"};

@@ -12,6 +12,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstring>
+#include <limits>
 #include <random>
 
 namespace gdpnet {
@@ -62,9 +63,23 @@ json stats_to_json(const EpochStats& s) {
               {"seconds", s.seconds}};
 }
 
+/// Counter `key` of a checkpoint's state JSON: it must be a JSON integer in T's range.
+/// nlohmann's get<int>() would convert a float such as 1e30 with undefined behaviour
+/// and wrap an out-of-range integer. Throws FormatError naming the key.
+template <typename T>
+T state_int(const json& j, const char* key) {
+  const json& v = j.at(key);
+  const bool fits = v.is_number_unsigned() ? v.get<uint64_t>() <= uint64_t(std::numeric_limits<T>::max())
+                    : v.is_number_integer() ? v.get<int64_t>() >= int64_t(std::numeric_limits<T>::min()) &&
+                                                  v.get<int64_t>() <= int64_t(std::numeric_limits<T>::max())
+                                            : false;
+  if (!fits) throw FormatError(std::string("'") + key + "' must be an integer in range, found " + v.dump().substr(0, 40));
+  return v.is_number_unsigned() ? T(v.get<uint64_t>()) : T(v.get<int64_t>());
+}
+
 EpochStats stats_from_json(const json& j) {
   EpochStats s;
-  s.epoch = j.at("epoch").get<int>();
+  s.epoch = state_int<int>(j, "epoch");
   s.loss = j.at("loss").get<double>();
   s.position = j.at("position").get<double>();
   s.velocity = j.at("velocity").get<double>();
@@ -516,6 +531,13 @@ std::unique_ptr<Trainer> Trainer::resume(const std::string& path, int epochs_ove
   } catch (const std::exception& e) {
     throw FormatError(path + ": metadata 'identities' or 'state' is malformed (" + e.what() + ")");
   }
+  // The config's sizes are checked against the file's tensors before the trainer
+  // allocates its parameter, gradient and moment buffers from them.
+  {
+    const ParamLayout layout(mc);
+    for (const char* prefix : {"param.", "adam_m.", "adam_v."})
+      detail::check_params(f, layout, prefix, path);
+  }
   std::unique_ptr<Trainer> t;
   try {
     t = std::make_unique<Trainer>(mc, tc, names);
@@ -528,9 +550,9 @@ std::unique_ptr<Trainer> Trainer::resume(const std::string& path, int epochs_ove
   detail::take_params(f, layout, "adam_v.", t->adam_.second_moment().data(), path);
   t->norm_ = detail::take_norm(f, mc.feature_dim, path);
   try {
-    t->epoch_ = state.at("epoch").get<int>();
-    t->step_in_epoch_ = state.at("step_in_epoch").get<int64_t>();
-    t->global_step_ = state.at("global_step").get<int64_t>();
+    t->epoch_ = state_int<int>(state, "epoch");
+    t->step_in_epoch_ = state_int<int64_t>(state, "step_in_epoch");
+    t->global_step_ = state_int<int64_t>(state, "global_step");
     const auto sums = state.at("sums").get<std::vector<double>>();
     if (sums.size() != 4) throw FormatError("sums");
     std::copy(sums.begin(), sums.end(), t->sums_);
