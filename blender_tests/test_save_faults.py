@@ -56,9 +56,29 @@ def _state(path, previous):
     if _digest(path) == previous:
         return "old"
     with open(path, "rb") as f:
-        data = f.read()
-    whole = data.startswith(b"BLENDER") and b"ENDB" in data[-32:]
+        data = _uncompressed(f.read())
+    whole = data is not None and data.startswith(b"BLENDER") and b"ENDB" in data[-32:]
     return "new" if whole and b"OBnew\0" in data else "torn"
+
+
+ZSTD_MAGIC = b"\x28\xb5\x2f\xfd"
+
+
+def _uncompressed(data):
+    """The .blend bytes of ``data``: Blender 5 writes zstd-compressed files by default; None
+    when the compressed stream is cut short."""
+    if not data.startswith(ZSTD_MAGIC):
+        return data
+    try:
+        import zstandard  # bundled with the bpy module
+    except ImportError:
+        r = subprocess.run(["zstd", "-dc"], input=data, capture_output=True)
+        return r.stdout if r.returncode == 0 else None
+    try:
+        with zstandard.ZstdDecompressor().stream_reader(io.BytesIO(data), read_across_frames=True) as z:
+            return z.read()
+    except zstandard.ZstdError:
+        return None
 
 
 def _in_child(path, delay=None):
