@@ -61,6 +61,9 @@ if(GDPNET_NATIVE_ARCH)
   list(APPEND GDPNET_OPT_FLAGS -march=native)
 endif()
 
+# Optional sanitizer instrumentation of every target (scripts/sanitize.sh).
+include(${CMAKE_CURRENT_SOURCE_DIR}/cmake/Sanitize.cmake)
+
 add_subdirectory(native)
 
 if(GDPNET_BUILD_TESTS)
@@ -71,3 +74,5 @@ endif()
 if(GDPNET_BUILD_TESTS OR GDPNET_FUZZ)
   add_subdirectory(fuzz)
 endif()
+# Sanitizer builds: tests and bindings unoptimised (cmake/Sanitize.cmake).
+gdpnet_sanitize_glue(gdpnet_tests _native)

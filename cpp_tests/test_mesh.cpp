@@ -3,6 +3,8 @@
 
 #include <gtest/gtest.h>
 
+#include "concurrent_writes.h"
+
 #include <cmath>
 #include <cstdint>
 #include <cstdio>
@@ -12,7 +14,9 @@
 #include <fstream>
 #include <sstream>
 #include <string>
+#include <thread>
 #include <unistd.h>
+#include <vector>
 
 #ifdef GDPNET_SHARED_DIR
 static const char* kSharedDir = GDPNET_SHARED_DIR;
@@ -181,7 +185,8 @@ TEST(Mesh, BadFiles) {
   write_bytes(tmp("x.stl"), "solid\n");
   expect_format_error([] { read_mesh(tmp("x.stl")); }, "unsupported extension");
 
-  write_bytes(tmp("garbage.ply"), std::string("\x01\x02garbage\x00\xff\xfe bytes", 20));
+  const char garbage[] = "\x01\x02garbage\x00\xff\xfe bytes";  // holds a NUL: sizeof, not strlen
+  write_bytes(tmp("garbage.ply"), std::string(garbage, sizeof garbage - 1));
   expect_format_error([] { read_mesh(tmp("garbage.ply")); }, "not a PLY file");
 
   // Truncated binary PLY: a valid file cut in the middle of its vertex block.
@@ -245,6 +250,25 @@ TEST(Mesh, NonManifoldRefused) {
   write_bytes(tmp("nm.obj"),
               "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 -1 0\nv 0 0 1\nf 1 2 3\nf 2 1 4\nf 1 2 5\n");
   expect_format_error([] { gdpnet::mesh::read_mesh(tmp("nm.obj")); }, "duplicate vertices");
+}
+
+// The Python module releases the GIL while it writes, so one path may be written from
+// several threads at once: each write needs a temporary file of its own (a shared one
+// would be truncated under another writer, or renamed away before its own rename).
+TEST(Mesh, ConcurrentWritesOfOnePathEachUseTheirOwnTemporaryFile) {
+  const Mesh m = grid_mesh();
+  const fs::path dir = tmp_dir() / "concurrent";
+  fs::create_directories(dir);
+  const std::string p = (dir / "same.obj").string();
+  const auto errors = gdpnet::testing::write_concurrently(4, 25, [&] { gdpnet::mesh::write_mesh(p, m); });
+  for (size_t t = 0; t < errors.size(); ++t) EXPECT_EQ(errors[t], "") << "writer " << t;
+  expect_same(m, gdpnet::mesh::read_mesh(p));
+  int files = 0;
+  for (const auto& e : fs::directory_iterator(dir)) {
+    ++files;
+    EXPECT_EQ(e.path().filename().string(), "same.obj") << "left behind";
+  }
+  EXPECT_EQ(files, 1);
 }
 
 TEST(Mesh, ObjSequence) {

@@ -4,6 +4,8 @@
 #include "gdpnet/model/safetensors.h"
 
 #include <gtest/gtest.h>
+
+#include "concurrent_writes.h"
 #include <nlohmann/json.hpp>
 
 #include <sys/stat.h>
@@ -448,7 +450,7 @@ TEST(Safetensors, WriteFileIsAtomic) {
 
   // The temporary name is blocked (a non-empty folder sits there): creating it fails,
   // the old file stays intact, and the blocker is not ours to remove.
-  const std::string blocker = path + ".tmp." + std::to_string(::getpid());
+  const std::string blocker = st::temp_path(path);
   fs::create_directory(blocker);
   spit(blocker + "/keep", "x");
   try {
@@ -522,4 +524,15 @@ TEST(Safetensors, RandomCorruptionNeverCrashes) {
     }
   }
   EXPECT_GT(refused, 0);
+}
+
+TEST(Safetensors, ConcurrentWritesOfOnePathEachUseTheirOwnTemporaryFile) {
+  // The bindings release the GIL while saving: threads may save one path at once.
+  ScratchDir dir;
+  const std::string path = dir / "model.safetensors";
+  const st::File file = sample_file();
+  const auto errors = gdpnet::testing::write_concurrently(4, 25, [&] { st::write_file(path, file); });
+  for (size_t t = 0; t < errors.size(); ++t) EXPECT_EQ(errors[t], "") << "writer " << t;
+  EXPECT_EQ(st::read_file(path).tensors.size(), file.tensors.size());
+  EXPECT_EQ(dir.entries(), std::vector<std::string>({"model.safetensors"}));  // no temp left
 }

@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
-# Installs every Debian 12 package the project needs (build, tests, Blender, audio, docs).
+# Installs every Debian 12 package the project needs (build, tests, Blender, audio, docs,
+# and scripts/sanitize.sh's clang, its sanitizer runtimes and LLVM's OpenMP with libarcher).
 # Safe to run again: apt-get skips what is already installed.
 set -euo pipefail
 PKGS=(

@@ -13,6 +13,7 @@
 #include <OpenMesh/Core/Mesh/PolyMesh_ArrayKernelT.hh>
 
 #include <algorithm>
+#include <atomic>
 #include <cctype>
 #include <cerrno>
 #include <cmath>
@@ -314,12 +315,14 @@ void check_mesh(const Mesh& m, const char* who) {
                   " out of range [0, " + std::to_string(m.V.rows()) + ")");
 }
 
+// A name no other write of this process uses: writers on several threads (the Python
+// module releases the GIL) each draw their own number.
 std::string temp_name(const std::string& path, const std::string& ext) {
-  static int counter = 0;
+  static std::atomic<unsigned> counter{0};
   fs::path p(path);
   std::string stem = p.stem().string();
   fs::path tmp = p.parent_path() / ("." + stem + ".tmp" + std::to_string(::getpid()) + "_" +
-                                    std::to_string(counter++) + ext);
+                                    std::to_string(counter.fetch_add(1)) + ext);
   return tmp.string();
 }
 

@@ -13,6 +13,7 @@
 #include <fcntl.h>
 #include <signal.h>
 #include <sys/stat.h>
+#include <sys/syscall.h>
 #include <unistd.h>
 
 #include <algorithm>
@@ -324,8 +325,14 @@ void remove_stale_temps(const std::string& path) {
   while (const dirent* e = ::readdir(d)) {
     const std::string name = e->d_name;
     if (name.size() <= prefix.size() || name.compare(0, prefix.size(), prefix) != 0) continue;
-    const std::string digits = name.substr(prefix.size());
-    if (digits.size() > 9 || digits.find_first_not_of("0123456789") != std::string::npos) continue;
+    // PATH.tmp.PID.TID (temp_path)
+    const std::string rest = name.substr(prefix.size());
+    const size_t dot = rest.find('.');
+    const std::string digits = rest.substr(0, dot);
+    const std::string count = dot == std::string::npos ? "" : rest.substr(dot + 1);
+    if (digits.empty() || digits.size() > 9 || digits.find_first_not_of("0123456789") != std::string::npos ||
+        count.empty() || count.find_first_not_of("0123456789") != std::string::npos)
+      continue;
     const pid_t pid = static_cast<pid_t>(std::stol(digits));
     if (pid == ::getpid()) continue;
     if (::kill(pid, 0) != 0 && errno == ESRCH) stale.push_back(dir + "/" + name);
@@ -472,8 +479,12 @@ std::string serialize(const File& file) {
   return out;
 }
 
+std::string temp_path(const std::string& path) {
+  return path + ".tmp." + std::to_string(::getpid()) + "." + std::to_string(::syscall(SYS_gettid));
+}
+
 void write_bytes_atomic(const std::string& path, const std::string& bytes) {
-  const std::string tmp = path + ".tmp." + std::to_string(::getpid());
+  const std::string tmp = temp_path(path);
   // O_NOFOLLOW: never write through a symlink planted at the temporary name.
   const int fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_NOFOLLOW | O_CLOEXEC, 0666);
   if (fd < 0) fail_write(path, tmp, "create " + tmp, errno, nullptr, false);

@@ -130,12 +130,13 @@ class FrameQP {
 
   /// r = A w - b (MP values, 0 beyond M) for weights w (K values).
   static void fit_residual(const FrameMatrix& A, const double* w, const double* b, double* r) {
-    // four independent sums (Kp is a multiple of 8, the padded keys' columns are zero)
+    // four independent sums (Kp is a multiple of 8, the padded keys' columns are zero);
+    // w holds K values only, so a padded key's weight is 0, never read from w
     double acc[4][MP] = {};
     const double* cols = A.columns.data();
     for (int k = 0; k < A.Kp; k += 4)
       for (int u = 0; u < 4; ++u) {
-        const double wk = w[k + u];
+        const double wk = k + u < A.K ? w[k + u] : 0.0;
         const double* col = cols + int64_t(k + u) * MP;
 #pragma omp simd
         for (int m = 0; m < MP; ++m) acc[u][m] += col[m] * wk;

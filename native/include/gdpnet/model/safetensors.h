@@ -49,8 +49,12 @@ std::string serialize(const File& file);
 void write_file(const std::string& path, const File& file);
 
 /// Writes `bytes` atomically to `path` (same procedure as write_file). The temporary file
-/// is `PATH.tmp.PID`; after the rename, those left by processes no longer running (a
+/// is temp_path(path); after the rename, those left by processes no longer running (a
 /// write killed midway) are removed.
 void write_bytes_atomic(const std::string& path, const std::string& bytes);
+
+/// The temporary file a write of `path` from this thread uses: `PATH.tmp.PID.TID`, so
+/// that threads (and processes) saving the same path at once never share one.
+std::string temp_path(const std::string& path);
 
 }  // namespace gdpnet::st
