@@ -93,7 +93,7 @@ for t in "${targets[@]}"; do
     UBSAN_OPTIONS=${UBSAN_OPTIONS:-print_stacktrace=1:halt_on_error=1} \
     "$BUILD_DIR/fuzz/fuzz_$t" "${args[@]}" "${dirs[@]}" > "$log" 2>&1 || rc=$?
   stat() { local v; v=$(sed -n "s/^stat::$1: *\([0-9.]*\).*/\1/p" "$log" | tail -1); echo "${v:-null}"; }
-  last=$(grep -E '^#[0-9]+.*cov: [0-9]+' "$log" | tail -1 || true)
+  last=$(grep -aE '^#[0-9]+.*cov: [0-9]+' "$log" | tail -1 || true)
   cov=$(echo "$last" | sed -n 's/.*cov: \([0-9]*\).*/\1/p')
   ft=$(echo "$last" | sed -n 's/.*ft: \([0-9]*\).*/\1/p')
   n() { find "$crashes" -type f -name "$1-*" | wc -l; }
