@@ -130,7 +130,9 @@ run_asan() {
   local libasan; libasan=$(clang++-14 -print-file-name=libclang_rt.asan-x86_64.so)
   PRELOAD=$libasan stage "$dir" || return 1
 
-  # The C++ suite, leaks included.
+  # The C++ suite, leaks included (but libvorbis's own, in fuzz/lsan.supp: libsndfile
+  # refusing a malformed Ogg Vorbis stream leaves it, with nothing returned to free).
+  LSAN_OPTIONS="suppressions=$ROOT/fuzz/lsan.supp:print_suppressions=0" \
   ASAN_OPTIONS="detect_leaks=1:abort_on_error=0:strict_string_checks=1:detect_stack_use_after_return=1:check_initialization_order=1:log_path=$reports/gtest" \
   UBSAN_OPTIONS="print_stacktrace=1:halt_on_error=1:log_path=$reports/gtest" \
     "$dir/cpp_tests/gdpnet_tests" --gtest_filter="${SAN_GTEST_FILTER:-*}" \
@@ -151,7 +153,9 @@ run_asan() {
     chmod +x "$shims/$e"
   done
   # shellcheck disable=SC2086
-  PATH="$shims:$PATH" LD_PRELOAD=$libasan PYTHONPATH="$ROOT/$dir/py:$ROOT" PYTHONDONTWRITEBYTECODE=1 \
+  # PYTHONSAFEPATH: `python3 -m` would put the working directory (the repository, whose
+  # gdpnet/ holds the plain module) ahead of PYTHONPATH.
+  PATH="$shims:$PATH" LD_PRELOAD=$libasan PYTHONPATH="$ROOT/$dir/py:$ROOT" PYTHONSAFEPATH=1 PYTHONDONTWRITEBYTECODE=1 \
   ASAN_OPTIONS="detect_leaks=0:abort_on_error=0:log_path=$reports/py" \
   UBSAN_OPTIONS="print_stacktrace=1:halt_on_error=1:log_path=$reports/py" \
     /usr/bin/python3 -m pytest -q -p no:cacheprovider "${PY_DESELECT[@]}" --junitxml="$dir/pytest.xml" \
@@ -213,7 +217,7 @@ run_tsan() {
 
   rm -f "$dir/pytest.xml"
   # shellcheck disable=SC2086
-  PYTHONPATH="$ROOT/$dir/py:$ROOT" PYTHONDONTWRITEBYTECODE=1 \
+  PYTHONPATH="$ROOT/$dir/py:$ROOT" PYTHONSAFEPATH=1 PYTHONDONTWRITEBYTECODE=1 \
   OMP_NUM_THREADS=$threads OMP_TOOL_LIBRARIES=$archer \
   TSAN_OPTIONS="$tsan_opts:log_path=$reports/py" \
     "$pyexe" -m pytest -q -p no:cacheprovider --junitxml="$dir/pytest.xml" \
