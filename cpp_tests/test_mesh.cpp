@@ -245,6 +245,48 @@ TEST(Mesh, BadFiles) {
   expect_format_error([] { read_mesh(tmp("range.ply")); }, "faces");
 }
 
+// OpenMesh sizes its face buffer from each list length it reads, so a length the file
+// cannot hold is refused before OpenMesh runs (one ASCII length of 59 digits made it
+// allocate 3 GiB).
+TEST(Mesh, ListLengthsBeyondTheFileAreRefused) {
+  using gdpnet::mesh::read_mesh;
+  const std::string head =
+      "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\n"
+      "property float z\nelement face 1\nproperty list uchar int vertex_indices\n"
+      "end_header\n0 0 0\n1 0 0\n0 1 0\n";
+  write_bytes(tmp("len_ok.ply"), head + "3 0 1 2\n");
+  EXPECT_EQ(read_mesh(tmp("len_ok.ply")).F.rows(), 1);
+  write_bytes(tmp("len_huge.ply"), head + "23011111111111111111111111111111111111111111 0 1 2\n");
+  expect_format_error([] { read_mesh(tmp("len_huge.ply")); }, "bad PLY list length");
+  write_bytes(tmp("len_type.ply"), head + "300 0 1 2\n");  // more than a uchar holds
+  expect_format_error([] { read_mesh(tmp("len_type.ply")); }, "for a uchar length");
+  write_bytes(tmp("len_past.ply"), head + "200 0 1 2\n");
+  expect_format_error([] { read_mesh(tmp("len_past.ply")); }, "runs past the end");
+  write_bytes(tmp("len_short.ply"), head);  // the face record is missing
+  expect_format_error([] { read_mesh(tmp("len_short.ply")); }, "truncated ASCII PLY");
+  std::string no_props = head;
+  no_props.insert(no_props.find("end_header"), "element junk 1000000000000\n");
+  write_bytes(tmp("len_noprops.ply"), no_props + "3 0 1 2\n");
+  expect_format_error([] { read_mesh(tmp("len_noprops.ply")); }, "no properties");
+
+  // Binary, little and big endian, with an int length: 2^30 entries in a 100-byte file.
+  for (const bool big : {false, true}) {
+    std::string b = "ply\nformat binary_" + std::string(big ? "big" : "little") +
+                    "_endian 1.0\nelement vertex 3\nproperty float x\nproperty float y\n"
+                    "property float z\nelement face 1\nproperty list int int vertex_indices\n"
+                    "end_header\n";
+    b += std::string(36, '\0');  // three vertices at the origin
+    const char len[4] = {big ? '\x40' : '\0', '\0', '\0', big ? '\0' : '\x40'};
+    b += std::string(len, 4) + std::string(12, '\0');
+    write_bytes(tmp("len_bin.ply"), b);
+    expect_format_error([] { read_mesh(tmp("len_bin.ply")); }, "runs past the end");
+    const char neg[4] = {'\xff', '\xff', '\xff', '\xff'};
+    b.replace(b.size() - 16, 4, std::string(neg, 4));
+    write_bytes(tmp("len_neg.ply"), b);
+    expect_format_error([] { read_mesh(tmp("len_neg.ply")); }, "negative PLY list length");
+  }
+}
+
 TEST(Mesh, NonManifoldRefused) {
   // Three triangles sharing edge (0, 1): OpenMesh would duplicate vertices.
   write_bytes(tmp("nm.obj"),

@@ -13,7 +13,10 @@
 # inputs land in the scratch folder (FUZZ_OUT, default a new folder under /tmp), which is
 # kept. Prints one JSON line per target: executions, exec/s, coverage (cov, ft from
 # libFuzzer's last status line), corpus size, what was found, and where.
-#   --smoke          5 seconds per target (unless --seconds is given)
+#   --smoke          5 seconds per target (unless --seconds is given), with a fixed seed
+#                    (FUZZ_SEED, default 1) so that a CI smoke replays one mutation
+#                    sequence instead of finding something new on a random day; other
+#                    runs take a random seed unless FUZZ_SEED is set
 #   --no-build       run the targets already in build-fuzz/ (parallel runs of this script)
 #   --update-corpus  afterwards, minimise the grown corpus into fuzz/corpus/<target>
 #                    (libFuzzer -merge=1)
@@ -73,6 +76,8 @@ if [ -z "$OUT" ]; then
 fi
 mkdir -p "$OUT"
 timeout_s=${FUZZ_TIMEOUT:-10}
+seed=${FUZZ_SEED:-}
+if [ "$smoke" = 1 ] && [ -z "$seed" ]; then seed=1; fi
 rss_mb=${FUZZ_RSS_MB:-2048}
 status=0
 for t in "${targets[@]}"; do
@@ -87,6 +92,7 @@ for t in "${targets[@]}"; do
   [ -d "fuzz/regressions/$t" ] && dirs+=("$ROOT/fuzz/regressions/$t")
   args=(-max_total_time="$seconds" -timeout="$timeout_s" -rss_limit_mb="$rss_mb"
         -print_final_stats=1 -artifact_prefix="$crashes/")
+  if [ -n "$seed" ]; then args+=(-seed="$seed"); fi
   [ -f "fuzz/dict/$t.dict" ] && args+=(-dict="$ROOT/fuzz/dict/$t.dict")
   rc=0
   ASAN_OPTIONS=${ASAN_OPTIONS:-detect_leaks=1} LSAN_OPTIONS=${LSAN_OPTIONS:-suppressions=$ROOT/fuzz/lsan.supp} \
@@ -106,8 +112,8 @@ for t in "${targets[@]}"; do
       "$merged" "$corpus" > "$OUT/$t.merge.log" 2>&1
     rm -rf "fuzz/corpus/$t"; mkdir -p "fuzz/corpus/$t"; cp "$merged"/* "fuzz/corpus/$t/"
   fi
-  printf '{"target": "%s", "seconds": %s, "executions": %s, "exec_per_s": %s, "cov": %s, "ft": %s, "corpus_start": %s, "corpus_files": %s, "new_units": %s, "peak_rss_mb": %s, "crashes": %s, "timeouts": %s, "ooms": %s, "leaks": %s, "rc": %s, "artifacts": "%s", "log": "%s"}\n' \
-    "$t" "$seconds" "$(stat number_of_executed_units)" "$(stat average_exec_per_sec)" \
+  printf '{"target": "%s", "seconds": %s, "seed": "%s", "executions": %s, "exec_per_s": %s, "cov": %s, "ft": %s, "corpus_start": %s, "corpus_files": %s, "new_units": %s, "peak_rss_mb": %s, "crashes": %s, "timeouts": %s, "ooms": %s, "leaks": %s, "rc": %s, "artifacts": "%s", "log": "%s"}\n' \
+    "$t" "$seconds" "${seed:-random}" "$(stat number_of_executed_units)" "$(stat average_exec_per_sec)" \
     "${cov:-null}" "${ft:-null}" "$start_files" "$(find "$corpus" -type f | wc -l)" \
     "$(stat new_units_added)" "$(stat peak_rss_mb)" \
     "$(n crash)" "$(n timeout)" "$(n oom)" "$(n leak)" "$rc" "$crashes" "$log"

@@ -22,6 +22,7 @@
 #include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <iterator>
 #include <limits>
 #include <sstream>
 #include <fcntl.h>
@@ -64,15 +65,25 @@ int ply_type_size(const std::string& t) {
   return -1;
 }
 
+// One property of a PLY element: a scalar of `item` type, or a list whose length has
+// `count` type and whose entries have `item` type.
+struct PlyProperty {
+  bool list = false;
+  std::string count;  // list length type ("uchar", "int", ...); empty for a scalar
+  std::string item;   // scalar or list entry type
+};
+
 struct PlyElement {
   std::string name;
   int64_t count = 0;
   int64_t min_record_bytes = 0;  // binary: smallest possible record (lists: 3 entries
                                  // for faces, 0 otherwise)
+  std::vector<PlyProperty> props;
 };
 
 struct PlyScan {
   bool binary = false;
+  bool big_endian = false;
   int64_t header_bytes = 0;
   int64_t n_vertices = -1;
   int64_t n_faces = 0;
@@ -111,6 +122,7 @@ PlyScan scan_ply(const std::string& path, std::istream& in) {
         s.binary = false;
       } else if (t[1] == "binary_little_endian" || t[1] == "binary_big_endian") {
         s.binary = true;
+        s.big_endian = t[1] == "binary_big_endian";
       } else {
         fail_read(path, "unknown PLY format '" + t[1] + "'");
       }
@@ -134,11 +146,15 @@ PlyScan scan_ply(const std::string& path, std::istream& in) {
       if (t.size() >= 5 && t[1] == "list") {
         int cs = ply_type_size(t[2]), is = ply_type_size(t[3]);
         if (cs < 0 || is < 0) fail_read(path, "unknown PLY list type in '" + line + "'");
+        if (t[2] == "float" || t[2] == "float32" || t[2] == "double" || t[2] == "float64")
+          fail_read(path, "PLY list length type must be an integer type in '" + line + "'");
         e.min_record_bytes += cs + (e.name == "face" ? 3 * is : 0);
+        e.props.push_back({true, t[2], t[3]});
       } else if (t.size() == 3) {
         int sz = ply_type_size(t[1]);
         if (sz < 0) fail_read(path, "unknown PLY property type '" + t[1] + "'");
         e.min_record_bytes += sz;
+        e.props.push_back({false, "", t[1]});
       } else {
         fail_read(path, "malformed PLY property line '" + line + "'");
       }
@@ -149,8 +165,109 @@ PlyScan scan_ply(const std::string& path, std::istream& in) {
   if (!ended) fail_read(path, "PLY header has no end_header");
   if (!have_format) fail_read(path, "PLY header has no format line");
   if (s.n_vertices < 0) fail_read(path, "PLY header declares no vertex element");
+  for (const PlyElement& e : s.elements)
+    if (e.count > 0 && e.props.empty())
+      fail_read(path, "PLY element '" + e.name + "' has " + std::to_string(e.count) +
+                          " records but no properties");
   s.header_bytes = bytes;
   return s;
+}
+
+// Largest length a list length of type `t` can hold.
+int64_t ply_count_max(const std::string& t) {
+  if (t == "char" || t == "int8") return 127;
+  if (t == "uchar" || t == "uint8") return 255;
+  if (t == "short" || t == "int16") return 32767;
+  if (t == "ushort" || t == "uint16") return 65535;
+  if (t == "int" || t == "int32") return 2147483647LL;
+  return 4294967295LL;  // uint, uint32
+}
+
+// Walks every record of the PLY body (everything after end_header) and checks that each
+// list length is a valid integer of its type and that the entries it announces are in the
+// file, so that OpenMesh, which sizes its buffers from these lengths, never allocates more
+// than the file holds. Time and memory are linear in the file size.
+void walk_ply_body(const std::string& path, const PlyScan& s, const std::string& body) {
+  const bool big_endian = s.big_endian;
+  size_t pos = 0;
+  const size_t n = body.size();
+  auto where = [](const PlyElement& e, int64_t r) {
+    return " (element '" + e.name + "', record " + std::to_string(r) + ")";
+  };
+  if (s.binary) {
+    for (const PlyElement& e : s.elements) {
+      bool has_list = false;
+      int64_t fixed = 0;
+      for (const PlyProperty& p : e.props) {
+        if (p.list) has_list = true;
+        else fixed += ply_type_size(p.item);
+      }
+      if (!has_list) {  // fixed-size records: skip them at once
+        if (fixed > 0 && e.count > int64_t(n - pos) / fixed)
+          fail_read(path, "truncated binary PLY: element '" + e.name + "' needs " +
+                              std::to_string(e.count) + " records of " + std::to_string(fixed) +
+                              " bytes");
+        pos += size_t(e.count * fixed);
+        continue;
+      }
+      for (int64_t r = 0; r < e.count; ++r) {
+        for (const PlyProperty& p : e.props) {
+          if (!p.list) {
+            const size_t sz = size_t(ply_type_size(p.item));
+            if (n - pos < sz) fail_read(path, "truncated binary PLY" + where(e, r));
+            pos += sz;
+            continue;
+          }
+          const size_t cs = size_t(ply_type_size(p.count));
+          if (n - pos < cs) fail_read(path, "truncated binary PLY" + where(e, r));
+          uint64_t raw = 0;
+          for (size_t k = 0; k < cs; ++k) {
+            const uint64_t b = static_cast<unsigned char>(body[pos + k]);
+            raw |= big_endian ? b << (8 * (cs - 1 - k)) : b << (8 * k);
+          }
+          pos += cs;
+          int64_t len = int64_t(raw);
+          const bool is_signed = p.count == "char" || p.count == "int8" || p.count == "short" ||
+                                 p.count == "int16" || p.count == "int" || p.count == "int32";
+          if (is_signed && ((raw >> (8 * cs - 1)) & 1u))
+            fail_read(path, "negative PLY list length" + where(e, r));
+          const int64_t is = ply_type_size(p.item);
+          if (len > int64_t(n - pos) / is)
+            fail_read(path, "PLY list of " + std::to_string(len) + " entries runs past the end "
+                            "of the file" + where(e, r));
+          pos += size_t(len * is);
+        }
+      }
+    }
+    return;
+  }
+  auto next_token = [&](const PlyElement& e, int64_t r) {
+    while (pos < n && std::isspace(static_cast<unsigned char>(body[pos]))) ++pos;
+    if (pos >= n) fail_read(path, "truncated ASCII PLY: the file ends" + where(e, r));
+    const size_t b = pos;
+    while (pos < n && !std::isspace(static_cast<unsigned char>(body[pos]))) ++pos;
+    return std::string(body, b, pos - b);
+  };
+  for (const PlyElement& e : s.elements) {
+    for (int64_t r = 0; r < e.count; ++r) {
+      for (const PlyProperty& p : e.props) {
+        const std::string tok = next_token(e, r);
+        if (!p.list) continue;
+        char* end = nullptr;
+        errno = 0;
+        const long long len = std::strtoll(tok.c_str(), &end, 10);
+        if (errno != 0 || end == tok.c_str() || *end != '\0' || len < 0 ||
+            len > ply_count_max(p.count))
+          fail_read(path, "bad PLY list length '" + tok.substr(0, 40) + "' for a " + p.count +
+                              " length" + where(e, r));
+        // Each entry is a token of at least one byte and a separator.
+        if (len > int64_t(n - pos + 1) / 2)
+          fail_read(path, "PLY list of " + std::to_string(len) + " entries runs past the end "
+                          "of the file" + where(e, r));
+        for (long long k = 0; k < len; ++k) (void)next_token(e, r);
+      }
+    }
+  }
 }
 
 // ---------------------------------------------------------------- OBJ scan
@@ -240,6 +357,8 @@ Mesh read_mesh(const std::string& path) {
                               " data bytes, file has " +
                               std::to_string(file_size - s.header_bytes));
       }
+      const std::string body{std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>()};
+      walk_ply_body(path, s, body);
       want_v = s.n_vertices;
       want_f = s.n_faces;
     } else {
