@@ -264,10 +264,27 @@ TEST(Mesh, ListLengthsBeyondTheFileAreRefused) {
   expect_format_error([] { read_mesh(tmp("len_past.ply")); }, "runs past the end");
   write_bytes(tmp("len_short.ply"), head);  // the face record is missing
   expect_format_error([] { read_mesh(tmp("len_short.ply")); }, "truncated ASCII PLY");
+  write_bytes(tmp("len_sign.ply"), head + "3 0 1 2-3\n");  // operator>> would read "2", then "-3"
+  expect_format_error([] { read_mesh(tmp("len_sign.ply")); }, "bad PLY int value '2-3'");
+  std::string bad_float = head;
+  bad_float.replace(bad_float.find("1 0 0"), 5, "1 0x 0");
+  write_bytes(tmp("len_float.ply"), bad_float + "3 0 1 2\n");
+  expect_format_error([] { read_mesh(tmp("len_float.ply")); }, "bad PLY float value '0x'");
   std::string no_props = head;
   no_props.insert(no_props.find("end_header"), "element junk 1000000000000\n");
   write_bytes(tmp("len_noprops.ply"), no_props + "3 0 1 2\n");
   expect_format_error([] { read_mesh(tmp("len_noprops.ply")); }, "no properties");
+
+  // A word left over on a property line, or an element declared twice: OpenMesh's header
+  // reader loops on both.
+  std::string extra_word = head;
+  extra_word.replace(extra_word.find("vertex_indices"), 14, "vertex_indices face");
+  write_bytes(tmp("len_word.ply"), extra_word + "3 0 1 2\n");
+  expect_format_error([] { read_mesh(tmp("len_word.ply")); }, "malformed PLY property line");
+  std::string twice = head;
+  twice.insert(twice.find("end_header"), "element vertex 3\nproperty float x\n");
+  write_bytes(tmp("len_twice.ply"), twice + "3 0 1 2\n");
+  expect_format_error([] { read_mesh(tmp("len_twice.ply")); }, "declared twice");
 
   // Binary, little and big endian, with an int length: 2^30 entries in a 100-byte file.
   for (const bool big : {false, true}) {

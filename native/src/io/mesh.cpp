@@ -137,13 +137,17 @@ PlyScan scan_ply(const std::string& path, std::istream& in) {
       if (errno != 0 || end == t[2].c_str() || end != t[2].c_str() + t[2].size() || c < 0)
         fail_read(path, "bad PLY element count '" + t[2] + "'");
       e.count = c;
+      for (const PlyElement& prev : s.elements)
+        if (prev.name == e.name) fail_read(path, "PLY element '" + e.name + "' declared twice");
       if (e.name == "vertex") s.n_vertices = c;
       if (e.name == "face") s.n_faces = c;
       s.elements.push_back(e);
     } else if (t[0] == "property") {
       if (s.elements.empty()) fail_read(path, "PLY property before any element");
       PlyElement& e = s.elements.back();
-      if (t.size() >= 5 && t[1] == "list") {
+      // Exactly 3 or 5 tokens: OpenMesh reads the header token by token, so a word left over
+      // on a property line would be read as the next keyword (its reader then loops).
+      if (t.size() == 5 && t[1] == "list") {
         int cs = ply_type_size(t[2]), is = ply_type_size(t[3]);
         if (cs < 0 || is < 0) fail_read(path, "unknown PLY list type in '" + line + "'");
         if (t[2] == "float" || t[2] == "float32" || t[2] == "double" || t[2] == "float64")
@@ -248,11 +252,26 @@ void walk_ply_body(const std::string& path, const PlyScan& s, const std::string&
     while (pos < n && !std::isspace(static_cast<unsigned char>(body[pos]))) ++pos;
     return std::string(body, b, pos - b);
   };
+  // Every value must be one whole number: OpenMesh reads them with operator>>, which stops
+  // inside a token such as "3-3" and takes its rest ("-3") as the next list length.
+  auto check_value = [&](const std::string& tok, const std::string& type, const PlyElement& e,
+                         int64_t r) {
+    const bool integer = type != "float" && type != "float32" && type != "double" && type != "float64";
+    char* end = nullptr;
+    errno = 0;
+    if (integer) (void)std::strtoll(tok.c_str(), &end, 10);
+    else (void)std::strtod(tok.c_str(), &end);
+    if (end == tok.c_str() || *end != '\0' || (integer && errno != 0))
+      fail_read(path, "bad PLY " + type + " value '" + tok.substr(0, 40) + "'" + where(e, r));
+  };
   for (const PlyElement& e : s.elements) {
     for (int64_t r = 0; r < e.count; ++r) {
       for (const PlyProperty& p : e.props) {
         const std::string tok = next_token(e, r);
-        if (!p.list) continue;
+        if (!p.list) {
+          check_value(tok, p.item, e, r);
+          continue;
+        }
         char* end = nullptr;
         errno = 0;
         const long long len = std::strtoll(tok.c_str(), &end, 10);
@@ -264,7 +283,7 @@ void walk_ply_body(const std::string& path, const PlyScan& s, const std::string&
         if (len > int64_t(n - pos + 1) / 2)
           fail_read(path, "PLY list of " + std::to_string(len) + " entries runs past the end "
                           "of the file" + where(e, r));
-        for (long long k = 0; k < len; ++k) (void)next_token(e, r);
+        for (long long k = 0; k < len; ++k) check_value(next_token(e, r), p.item, e, r);
       }
     }
   }
