@@ -482,3 +482,20 @@ TEST(Trainer, LipWeightFitsTheWeightedVerticesBetter) {
   EXPECT_THROW(train_config_from_json(R"({"lip_weight": 2.0, "lip_vertices": [1, -3]})", "t"), FormatError);
   EXPECT_THROW(train_config_from_json(R"({"lip_weight": 2.0, "lip_vertices": "lips"})", "t"), FormatError);
 }
+
+// A float field that overflows to inf (1e300 in a JSON config) is refused, not trained with.
+TEST(Trainer, ConfigFloatsMustBeFinite) {
+  const float inf = std::numeric_limits<float>::infinity();
+  for (const char* field : {"lambda1", "lambda2", "huber_xi", "adam_eps"}) {
+    TrainConfig tc;
+    tc.validate();
+    float& f = std::string(field) == "lambda1" ? tc.lambda1
+               : std::string(field) == "lambda2" ? tc.lambda2
+               : std::string(field) == "huber_xi" ? tc.huber_xi
+                                                   : tc.adam_eps;
+    f = inf;
+    EXPECT_THROW(tc.validate(), InvalidArgument) << field;
+    const std::string json = std::string("{\"") + field + "\": 1e300}";
+    EXPECT_ANY_THROW(train_config_from_json(json, "t")) << field;
+  }
+}

@@ -55,10 +55,12 @@ void TrainConfig::validate() const {
   require(epochs >= 0, "train config: epochs must be >= 0");
   require(threads >= 0, "train config: threads must be >= 0");
   require(learning_rate > 0 && std::isfinite(learning_rate), "train config: learning_rate must be > 0");
-  require(lambda1 >= 0 && lambda2 >= 0, "train config: lambda1 and lambda2 must be >= 0");
-  require(huber_xi > 0, "train config: huber_xi must be > 0");
-  require(beta1 >= 0 && beta1 < 1 && beta2 >= 0 && beta2 < 1 && adam_eps > 0,
-          "train config: Adam betas must be in [0, 1) and eps > 0");
+  // Finite everywhere: a 1e300 in a JSON config would otherwise become inf in float.
+  require(std::isfinite(lambda1) && std::isfinite(lambda2) && lambda1 >= 0 && lambda2 >= 0,
+          "train config: lambda1 and lambda2 must be finite and >= 0");
+  require(std::isfinite(huber_xi) && huber_xi > 0, "train config: huber_xi must be finite and > 0");
+  require(beta1 >= 0 && beta1 < 1 && beta2 >= 0 && beta2 < 1 && std::isfinite(adam_eps) && adam_eps > 0,
+          "train config: Adam betas must be in [0, 1) and eps finite and > 0");
   require(progress_every >= 1, "train config: progress_every must be >= 1");
   require(checkpoint_every_steps >= 0, "train config: checkpoint_every_steps must be >= 0");
   require(augment_probability >= 0 && augment_probability <= 1,
