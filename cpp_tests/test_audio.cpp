@@ -213,6 +213,34 @@ TEST(Audio, BadFiles) {
   EXPECT_NE(m.find("directory"), std::string::npos) << m;
 }
 
+// A WAV whose LIST/INFO chunk holds an entry that runs past the chunk: libsndfile 1.2.0
+// loops for good on it, so the project's chunk walk refuses it first. A LIST chunk of
+// well-formed entries (as ffmpeg writes titles and artists) still reads.
+TEST(Audio, ListChunksThatRunPastThemselvesAreRefused) {
+  auto wav = [](const std::string& list_body) {
+    std::string w = "RIFF0000WAVEfmt ";
+    const unsigned char fmt[20] = {16, 0, 0, 0, 1, 0, 1, 0, 0x80, 0x3e, 0, 0, 0, 0x7d, 0, 0, 2, 0, 16, 0};
+    w.append(reinterpret_cast<const char*>(fmt), 20);
+    auto le32 = [](uint32_t v) {
+      return std::string{char(v & 255), char(v >> 8 & 255), char(v >> 16 & 255), char(v >> 24 & 255)};
+    };
+    w += "LIST" + le32(uint32_t(list_body.size())) + list_body;
+    const std::string samples(3200, '\0');
+    w += "data" + le32(uint32_t(samples.size())) + samples;
+    w.replace(4, 4, le32(uint32_t(w.size() - 8)));
+    return w;
+  };
+  const std::string good = std::string("INFO") + "INAM" + std::string("\x08\0\0\0", 4) + std::string("A title\0", 8);
+  { std::ofstream(tmp("list_ok.wav"), std::ios::binary) << wav(good); }
+  EXPECT_EQ(gdpnet::audio::decode(tmp("list_ok.wav")).samples.size(), 1600u);
+  // A zero-length entry, then one claiming 4 GiB (the fuzzer's file, reduced).
+  const std::string bad = std::string("INFO") + "IS~T" + std::string(4, '\0') + "JUNK" +
+                          std::string(4, '\xff') + std::string(8, '\xff');
+  { std::ofstream(tmp("list_bad.wav"), std::ios::binary) << wav(bad); }
+  const std::string m = expect_format_error(tmp("list_bad.wav"));
+  EXPECT_NE(m.find("malformed WAV: an entry of its LIST chunk"), std::string::npos) << m;
+}
+
 TEST(Audio, TruncatedFilesNeverCrash) {
   const std::vector<float> x = sine(440, 16000, 16000);
   for (const char* ext : {"wav", "flac", "ogg"}) {

@@ -66,6 +66,46 @@ std::string too_long(double seconds, bool at_least = false) {
   return buf;
 }
 
+/// Walks the chunks of a RIFF WAVE file and the sub-chunks of each LIST chunk; throws
+/// when a LIST sub-chunk runs past its LIST chunk. libsndfile 1.2.0 loops for good on such
+/// a LIST/INFO chunk (a fuzzed WAV: a zero-length INFO entry followed by one claiming 4 GiB).
+/// Other files, and WAV chunks libsndfile reads itself (fmt, data: a data chunk longer
+/// than the file is a truncated recording, handled below), are left to libsndfile.
+void check_riff_lists(const std::string& path, int64_t file_size) {
+  std::FILE* fp = std::fopen(path.c_str(), "rb");
+  if (!fp) return;  // sf_open reports it
+  std::unique_ptr<std::FILE, int (*)(std::FILE*)> closer(fp, &std::fclose);
+  unsigned char h[12];
+  if (std::fread(h, 1, 12, fp) != 12 || std::memcmp(h, "RIFF", 4) != 0 || std::memcmp(h + 8, "WAVE", 4) != 0)
+    return;
+  auto u32 = [](const unsigned char* b) {
+    return uint32_t(b[0]) | uint32_t(b[1]) << 8 | uint32_t(b[2]) << 16 | uint32_t(b[3]) << 24;
+  };
+  int64_t pos = 12;
+  while (pos + 8 <= file_size) {  // every step moves at least 8 bytes on
+    unsigned char c[12];
+    if (std::fseek(fp, long(pos), SEEK_SET) != 0 || std::fread(c, 1, 8, fp) != 8) return;
+    const int64_t size = u32(c + 4);
+    if (std::memcmp(c, "LIST", 4) == 0) {
+      const int64_t end = pos + 8 + size;
+      if (end > file_size)
+        fail(path, "malformed WAV: its LIST chunk at byte " + std::to_string(pos) + " claims " +
+                       std::to_string(size) + " bytes, the file holds " + std::to_string(file_size - pos - 8));
+      int64_t sub = pos + 12;  // after "LIST", the size and the list type ("INFO")
+      while (sub + 8 <= end) {
+        if (std::fseek(fp, long(sub), SEEK_SET) != 0 || std::fread(c, 1, 8, fp) != 8) return;
+        const int64_t n = u32(c + 4);
+        if (sub + 8 + n > end)
+          fail(path, "malformed WAV: an entry of its LIST chunk at byte " + std::to_string(sub) +
+                         " claims " + std::to_string(n) + " bytes, past the end of the chunk");
+        sub += 8 + n + (n & 1);
+      }
+    }
+    if (std::memcmp(c, "data", 4) == 0) return;  // the samples: the rest is libsndfile's
+    pos += 8 + size + (size & 1);
+  }
+}
+
 }  // namespace
 
 Decoded decode(const std::string& path) {
@@ -73,6 +113,7 @@ Decoded decode(const std::string& path) {
   if (::stat(path.c_str(), &st) != 0) fail(path, std::string("cannot open file: ") + std::strerror(errno));
   if (S_ISDIR(st.st_mode)) fail(path, "cannot open file: is a directory");
   if (st.st_size == 0) fail(path, "empty file (0 bytes), contains no audio samples");
+  check_riff_lists(path, int64_t(st.st_size));
 
   SF_INFO info;
   std::memset(&info, 0, sizeof(info));
