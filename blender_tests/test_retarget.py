@@ -25,13 +25,14 @@ import harness as h  # noqa: E402
 
 bpy = h.bpy
 FX = h.Fixtures(h.parse_args().fixtures)
-from gdpnet import characters, retarget  # noqa: E402
+from gdpnet import characters, phonemes, retarget  # noqa: E402
 from gdpnet import _native as nat  # noqa: E402
 from gdpnet_blender import baking  # noqa: E402
 
 TEXT = "My mother bought a warm pie for the boy, who saw a blue moon."
 FPS = 30
 BILABIAL = {"m", "b", "p"}
+STOP_CLOSURE_S = 0.045  # the articulation track's Coarticulation::stop_closure_s
 OPEN = {"a", "ɑ", "ɑː", "æ", "aɪ", "aʊ", "ɔ", "ɔː", "ɒ"}
 
 
@@ -60,15 +61,23 @@ def sentence():
 
 
 def frames_of(kinds, start_frame=1):
-    """Scene frames in the middle of each phoneme of ``kinds`` (the articulation leads the
-    sound by 50 ms in the corpus the model learned from)."""
+    """Scene frames in the middle of each phoneme of ``kinds`` as the corpus the model
+    learned from animates it: the articulation leads the sound by 50 ms, but the lips are
+    shut while a bilabial's closure sounds (espeak-ng's /p b/ event is the burst, the
+    closure the 45 ms before it; gdpnet.phonemes)."""
     s = sentence()
     ph = s["phonemes"]
     out = []
     for i, (ipa, t0) in enumerate(ph):
         t1 = ph[i + 1][1] if i + 1 < len(ph) else s["seconds"]
-        if ipa.strip("ˈˌː") in kinds or ipa in kinds:
-            out.append(start_frame + int(round(((t0 + t1) / 2 - 0.05) * FPS)))
+        seg = ipa.strip("ˈˌː")
+        if seg in kinds or ipa in kinds:
+            if seg in BILABIAL:
+                a, b = (t0 - STOP_CLOSURE_S, t0) if seg in phonemes.STOPS else (t0, t1)
+                t = (a - phonemes.CLOSURE_LEAD_S + b) / 2
+            else:
+                t = (t0 + t1) / 2 - 0.05
+            out.append(start_frame + int(round(t * FPS)))
     return out
 
 

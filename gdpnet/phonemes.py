@@ -15,12 +15,13 @@ Timing (docs/spec.md §5, the articulation track of the synthetic corpus):
   each target from ``s_i - lead`` to ``s_{i+1} - lead`` with ``lead`` = 0.05 s (the
   native ``Coarticulation::anticipation_s``), and a model trained on that corpus
   reproduces the lead. ``pick_frames`` takes it as ``lead_s``.
-- A stop's event marks its *release*: espeak-ng puts the silent closure of /p/ and /b/
-  (30-50 ms) at the end of the phoneme before, and the event at the burst, so the lips
-  are closed before ``s_i`` and open at it. A bilabial stop's hold is therefore
-  ``[s_i - max(lead, closure_s), min(s_{i+1} - lead, s_i)]``: the closure before the
-  burst. For /m/ the sound *is* the closure (a nasal murmur), so it follows the
-  general rule.
+- The lips themselves do not anticipate: they are shut while a bilabial's closure
+  sounds and part at its release (the native ``Coarticulation::closure_lead_s``). For /m/
+  the sound *is* the closure (a nasal murmur): its hold is ``[s_i - CLOSURE_LEAD_S,
+  s_{i+1}]``. A stop's event marks its *release*: espeak-ng puts the silent closure of /p/
+  and /b/ (30-50 ms) at the end of the phoneme before, and the event at the burst, so the
+  hold of /p b/ is ``[s_i - closure_s - CLOSURE_LEAD_S, s_i]`` with ``closure_s`` = 0.045 s
+  (``Coarticulation::stop_closure_s``).
 
 Each candidate is scored by how far the mouth gets into the shape at the frame shown:
 the class's strength of the segment times the Gaussian blend of its hold at the frame
@@ -69,6 +70,10 @@ DEFAULT_CLASSES = ("open", "bilabial", "labiodental", "rounded")
 
 #: Stops whose event marks the release, the closure coming before it.
 STOPS = frozenset({"p", "b"})
+
+#: How long before a bilabial's closure sounds the lips are shut (the articulation track's
+#: ``Coarticulation::closure_lead_s``).
+CLOSURE_LEAD_S = 0.015
 
 #: Length of the last phoneme when the clip's duration is not given (the track's rule).
 LAST_PHONEME_S = 0.15
@@ -162,7 +167,7 @@ def _clip_end(events, duration_s) -> float:
 
 
 def candidates(phonemes, fps: float, classes: Sequence[str] = DEFAULT_CLASSES,
-               duration_s: Optional[float] = None, lead_s: float = 0.05, closure_s: float = 0.04) -> list[dict]:
+               duration_s: Optional[float] = None, lead_s: float = 0.05, closure_s: float = 0.045) -> list[dict]:
     """Every segment of ``phonemes`` in one of ``classes``, with its hold, best frame and
     score (see the module docstring): dicts with index (of the phoneme), phoneme, segment,
     cls, hold (a, b), k (frame index from the clip's start, time k / fps) and score.
@@ -192,8 +197,10 @@ def candidates(phonemes, fps: float, classes: Sequence[str] = DEFAULT_CLASSES,
                 continue
             sa = s + (e - s) * j / len(segs)
             sb = s + (e - s) * (j + 1) / len(segs)
-            if seg in STOPS and len(segs) == 1:
-                a, b = sa - max(lead_s, closure_s), min(sb - lead_s, sa)
+            if cls == "bilabial" and seg in STOPS and len(segs) == 1:
+                a, b = sa - closure_s - CLOSURE_LEAD_S, sa
+            elif cls == "bilabial":
+                a, b = sa - CLOSURE_LEAD_S, sb
             else:
                 a, b = sa - lead_s, sb - lead_s
             a, b = max(a, 0.0), min(b, end)
@@ -214,7 +221,7 @@ def candidates(phonemes, fps: float, classes: Sequence[str] = DEFAULT_CLASSES,
 
 def pick_frames(phonemes, fps: float, start_frame: int = 1, per_class: int = 2,
                 classes: Sequence[str] = DEFAULT_CLASSES, duration_s: Optional[float] = None,
-                lead_s: float = 0.05, closure_s: float = 0.04, min_score: float = 0.5) -> list[dict]:
+                lead_s: float = 0.05, closure_s: float = 0.045, min_score: float = 0.5) -> list[dict]:
     """The frames that show each class of ``classes`` most clearly, sorted by time.
 
     ``phonemes``: gdpnet.synthesize's (ipa, start_s[, stressed]) tuples or read_phonemes'

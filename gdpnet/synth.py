@@ -293,6 +293,7 @@ def _write_corpus(out_dir: str, plan: list, templates: dict, loop: list, fps: fl
     Every file is first written under a temporary name; the old corpus is replaced only
     once all are complete (``_commit_corpus``)."""
     from . import _native as nat
+    from . import voices
 
     os.makedirs(out_dir, exist_ok=True)
     # First pass: audio and tracks (frame counts), then data_verts.npy written frame by frame.
@@ -303,7 +304,8 @@ def _write_corpus(out_dir: str, plan: list, templates: dict, loop: list, fps: fl
         deliveries.setdefault(name, {})[key] = dict(utt.pop("delivery"),
                                                     phonemes=[[p[0], p[1]] for p in utt["phonemes"]])
         dur = len(utt["samples"]) / utt["sample_rate"]
-        track = nat.articulation_track(utt["phonemes"], dur, fps, gains=list(gains), timing_offset_s=offset)
+        track = nat.articulation_track(utt["phonemes"], dur, fps, gains=list(gains), timing_offset_s=offset,
+                                       stops_at_release=voices.stops_at_release(voice.get("engine", "espeak-ng")))
         rendered.append((name, key, text, utt, track))
         frames_total += len(track)
         done += 1

@@ -753,6 +753,13 @@ def honours_pitch(engine: str, voice: Optional[str] = None) -> bool:
     return _honours(engine, _resolve_voice(engine, voice))
 
 
+def stops_at_release(engine: str) -> bool:
+    """Whether ``engine``'s /p b/ events mark the stop's release (espeak-ng: the silent
+    closure lies at the end of the phoneme before) rather than the start of its closure
+    (festival, flite): the ``stops_at_release`` argument of gdpnet.articulation_track."""
+    return _check_engine(engine) == "espeak-ng"
+
+
 def event_spans(utt: dict) -> list[tuple[str, float, float]]:
     """(ipa, start, end) of every phoneme event of an utterance: an event lasts until the
     next one starts, the last one until the audio ends."""

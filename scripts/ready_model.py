@@ -7,7 +7,7 @@ A build runs the project's own commands, each in its own process, on the built-i
 head (gdpnet.demo_head(), generated in code) and its synthetic espeak-ng voices:
 
     1. gdpnet synth   the corpus (12 speakers x 20 sentences, seed 0, no cross-language set)
-    2. gdpnet train   variant (f): MGCN geometry latents, then 10 epochs, seed 0, 2 threads
+    2. gdpnet train   variant (f): MGCN geometry latents, then 20 epochs, seed 0, 2 threads
     3. gdpnet eval    the test split, with the template + mean displacement baseline
 
 in a temporary folder, then writes OUT_DIR/ready.safetensors (default gdpnet/models/) and
@@ -47,7 +47,7 @@ PROVENANCE_VERSION = 1
 #: that no result can depend on how many cores the building machine has.
 SETTINGS = {
     "variant": "f", "subjects": 12, "sentences": 20, "corpus_seed": 0, "cross_language": False,
-    "epochs": 10, "seed": 0, "threads": 2, "lip_weight": 10.0,
+    "epochs": 20, "seed": 0, "threads": 2, "lip_weight": 10.0,
 }
 #: Settings a trial run may change (the shipped model uses SETTINGS).
 TRIAL_OPTIONS = ("subjects", "sentences", "epochs")

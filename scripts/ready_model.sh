@@ -10,10 +10,10 @@
 #
 # Steps (scripts/ready_model.py runs them, each its own process):
 #   python3 -m gdpnet synth --demo-head --subjects 12 --sentences 20 --seed 0 --no-cross-language
-#   python3 -m gdpnet train --variant f --epochs 10 --seed 0 --threads 2   (MGCN latents first)
+#   python3 -m gdpnet train --variant f --epochs 20 --seed 0 --threads 2   (MGCN latents first)
 #   python3 -m gdpnet eval --split test --baseline
 # Seeds and the thread count (2, whatever the machine has) are fixed: a rebuild on the same
-# machine writes the same model file, byte for byte. The MGCN latents and the 10 epochs take
+# machine writes the same model file, byte for byte. The MGCN latents and the 20 epochs take
 # most of the time (times in ready.json, docs/ready-model.md).
 # Options for trial runs (not the shipped model): --subjects N --sentences N --epochs N,
 # --keep-work (keep the temporary corpus). Needs the developer build: bash scripts/build.sh.

@@ -45,8 +45,10 @@ def test_picks_each_class_at_its_clearest_and_labels_it():
         [("ɑː", "open"), ("m", "bilabial"), ("f", "labiodental"), ("uː", "rounded")]
     for c in cells:
         start, end = next((s, e) for (p, s), (_, e) in zip(ph, ph[1:]) if p == c["phoneme"])
-        # the middle of the phoneme, taken the anticipation earlier
-        assert c["time"] == pytest.approx((start + end) / 2 - LEAD, abs=0.006)
+        # the middle of the phoneme, taken the anticipation earlier; the lips' closure as it
+        # sounds (from the closure lead before it)
+        want = (start - phonemes.CLOSURE_LEAD_S + end) / 2 if c["cls"] == "bilabial" else (start + end) / 2 - LEAD
+        assert c["time"] == pytest.approx(want, abs=0.006)
         assert c["time"] == pytest.approx((c["frame"] - 10) / 100)
         assert c["label"] == f"{c['phoneme']}  {c['time']:.2f} s"
         assert 0 < c["score"] <= 1
@@ -54,22 +56,20 @@ def test_picks_each_class_at_its_clearest_and_labels_it():
 
 
 def test_a_bilabial_stop_is_picked_in_its_closure_before_the_release():
-    # espeak-ng's /p/ event is its burst; the closure is the silence before it
+    # espeak-ng's /p/ event is its burst; the closure is the silence before it, and the
+    # lips do not anticipate (the articulation track's close channel)
     ph = [("ə", 0.0), ("p", 0.30), ("ɒ", 0.34), ("t", 0.50)]
     for lead in (LEAD, 0.0):
         (c,) = phonemes.pick_frames(ph, fps=1000, per_class=1, classes=("bilabial",), duration_s=0.6,
                                     lead_s=lead, closure_s=0.04)
         t = c["time"]
         assert c["phoneme"] == "p"
-        assert 0.30 - max(lead, 0.04) <= t < 0.30, t  # in the closure, before the release
-        if lead:
-            assert t == pytest.approx((0.30 - lead + 0.34 - lead) / 2, abs=0.002)
-        else:
-            assert t == pytest.approx(0.30 - 0.02, abs=0.002)
-    # /m/ sounds while the lips are closed: its own interval, taken the anticipation earlier
+        assert 0.30 - 0.04 <= t < 0.30, t  # in the closure, before the release
+        assert t == pytest.approx(0.30 - (0.04 + phonemes.CLOSURE_LEAD_S) / 2, abs=0.002)
+    # /m/ sounds while the lips are closed: its own interval
     (m,) = phonemes.pick_frames([("ə", 0.0), ("m", 0.30), ("ɒ", 0.40), ("t", 0.5)], fps=1000, per_class=1,
                                 classes=("bilabial",), duration_s=0.6)
-    assert m["time"] == pytest.approx(0.35 - LEAD, abs=0.002)
+    assert m["time"] == pytest.approx((0.30 - phonemes.CLOSURE_LEAD_S + 0.40) / 2, abs=0.002)
 
 
 def test_picks_spread_over_the_clip_and_prefer_the_clearest():

@@ -176,7 +176,7 @@ def test_provenance_matches_the_model_file():
     assert [c.split()[3] for c in commands] == ["synth", "train", "eval", "eval-real"], commands
     for flag in ("--demo-head", "--no-cross-language", "--subjects 12", "--sentences 20", "--seed 0"):
         assert flag in commands[0]
-    for flag in ("--variant f", "--epochs 10", "--seed 0", "--threads 2",
+    for flag in ("--variant f", f"--epochs {record['settings']['epochs']}", "--seed 0", "--threads 2",
                  f"--lip-weight {record['settings']['lip_weight']}"):
         assert flag in commands[1]
 

@@ -301,3 +301,35 @@ def test_pitch_scales_f0(engine, voice):
          for p in (0.8, 1.0, 1.25) for u in [say(COMMA, engine, voice, pitch=p)]}
     assert 0.72 < f[0.8] / f[1.0] < 0.88, f
     assert 1.15 < f[1.25] / f[1.0] < 1.35, f
+
+
+@pytest.mark.parametrize("engine", list(voices.ENGINES))
+def test_the_lips_close_over_a_stops_silence_with_every_engine(engine):
+    """espeak-ng marks /p b/ at the burst, festival and flite at the closure: with
+    voices.stops_at_release the close channel is shut over the silence before the burst
+    either way, and open again 25 ms after it."""
+    from gdpnet import _native as nat
+
+    if not voices.available(engine):
+        pytest.skip(f"{engine} is not installed (bash scripts/setup.sh installs it)")
+    utt = say("Please pass the apple pie, Bob.", engine, ESPEAK_VOICES[0] if engine == "espeak-ng" else None)
+    x, sr = np.asarray(utt["samples"], np.float64), utt["sample_rate"]
+    fps = 1000.0
+    track = nat.articulation_track(utt["phonemes"], len(x) / sr, fps,
+                                   stops_at_release=voices.stops_at_release(engine))
+    hop = int(0.005 * sr)
+    db = np.array([10 * np.log10(np.mean(x[i:i + 2 * hop] ** 2) + 1e-12) for i in range(0, len(x), hop)])
+    quiet = db < np.percentile(db, 95) - 25
+    shut, after = [], []
+    for ipa, a, b in voices.event_spans(utt):
+        if ipa not in ("p", "b"):
+            continue
+        lo, hi = (a - 0.1, a) if voices.stops_at_release(engine) else (a, b)
+        ks = [k for k in range(int(lo / 0.005), min(len(db), int(hi / 0.005) + 1)) if quiet[k]]
+        if len(ks) < 3:  # a voiced closure that is not quiet: nothing to measure
+            continue
+        times = (np.asarray(ks) + 1) * 0.005  # the middle of each 10 ms frame
+        shut.append(np.median(track[np.minimum((times * fps).astype(int), len(track) - 1), 4]))
+        after.append(track[min(len(track) - 1, int((times.max() + 0.03) * fps)), 4])
+    assert len(shut) >= 2, (engine, utt["phonemes"])
+    assert np.median(shut) > 0.8 and np.median(after) < 0.3, (engine, shut, after)

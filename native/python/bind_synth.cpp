@@ -68,8 +68,11 @@ std::vector<speech::PhonemeEvent> phoneme_events(const py::list& phonemes) {
 
 /// Articulation (F, 6): jaw, round, protrude, spread, close, tuck.
 py::array_t<float> articulation_track(const py::list& phonemes, double duration_s, double fps,
-                                      const py::object& gains, double timing_offset_s) {
+                                      const py::object& gains, double timing_offset_s,
+                                      bool stops_at_release) {
   const std::vector<speech::PhonemeEvent> ev = phoneme_events(phonemes);
+  articulation::Coarticulation co;
+  co.stops_at_release = stops_at_release;
   articulation::Style style;
   style.timing_offset_s = timing_offset_s;
   if (!gains.is_none()) {
@@ -77,7 +80,7 @@ py::array_t<float> articulation_track(const py::list& phonemes, double duration_
     if (g.size() != articulation::kChannels) throw InvalidArgument("gains must have 6 values");
     std::copy(g.begin(), g.end(), style.gain.begin());
   }
-  return copy_matrix(articulation::track(ev, duration_s, fps, style));
+  return copy_matrix(articulation::track(ev, duration_s, fps, style, co));
 }
 
 /// Vertices (N, 3) of a head.
@@ -132,8 +135,11 @@ void bind_synth(py::module_& m) {
         "'lip_vertices', 'neck_loop', 'regions' (N,) uint8, 'region_names'}; region_names[regions[i]] says "
         "what vertex i shows (skin, lips, brows, eye_white, iris, pupil).");
   m.def("articulation_track", &articulation_track, py::arg("phonemes"), py::arg("duration_s"), py::arg("fps"),
-        py::arg("gains") = py::none(), py::arg("timing_offset_s") = 0.0,
-        "Coarticulated articulation (F, 6): jaw, round, protrude, spread, close, tuck.");
+        py::arg("gains") = py::none(), py::arg("timing_offset_s") = 0.0, py::arg("stops_at_release") = true,
+        "Coarticulated articulation (F, 6): jaw, round, protrude, spread, close, tuck. "
+        "stops_at_release: whether a /p b/ event marks the stop's release (espeak-ng's phoneme "
+        "events) rather than the start of its closure (festival's and flite's phones; "
+        "gdpnet.voices.stops_at_release(engine)).");
   bind_mouth_rig(m);
 }
 

@@ -37,6 +37,18 @@ struct Coarticulation {
   double smoothing_s = 0.035;    ///< Gaussian sigma of the blend (all channels but close/tuck)
   double lip_smoothing_s = 0.012;  ///< sigma for close and tuck, so short /p/ still closes
   double rest_lead_s = 0.12;     ///< time from rest to the first target and back at the end
+  /// The close channel follows the sound of the closure itself, not the anticipation: the
+  /// lips are shut while a bilabial's silence (/p b/) or murmur (/m/) sounds and part at
+  /// its release. The hold starts this much before the closure sounds ...
+  double closure_lead_s = 0.015;
+  /// ... and ends this much before the release (the burst of /p b/, the vowel after /m/):
+  /// with none the lips are half parted at the burst and fully 20 ms after it.
+  double release_lead_s = 0.0;
+  /// Whether a /p b/ event marks the stop's release (espeak-ng: its silent closure lies at
+  /// the end of the phoneme before) rather than the start of its closure (festival, flite).
+  bool stops_at_release = true;
+  /// With stops_at_release: the length of the silent closure before the event.
+  double stop_closure_s = 0.045;
 };
 
 /// A speaker's speaking style: gains on each channel (clamped to [0, 1] after scaling)
@@ -51,6 +63,10 @@ struct Style {
 /// start_{i+1} - anticipation (a diphthong's two vowels split that interval); the
 /// piecewise-constant track is blended with Gaussian kernels on a 1 ms grid. Before the
 /// first phoneme and after the last the mouth is at rest (all zero).
+/// The close channel instead holds each bilabial's closure as it sounds: from
+/// c0 - closure_lead to c1 - release_lead, where [c0, c1] is [start_i, start_{i+1}] (for
+/// /p b/ with stops_at_release: [start_i - stop_closure, start_i]); the style's timing
+/// offset shifts it too.
 MatR<float> track(const std::vector<speech::PhonemeEvent>& phonemes, double duration_s, double fps,
                   const Style& style = {}, const Coarticulation& co = {});
 
