@@ -92,6 +92,17 @@ def test_operator_refuses_with_messages():
         h.gdpnet_blender.unregister()
 
 
+def test_a_damaged_bake_record_reads_as_none():
+    """A record that is not a JSON object, or JSON nested past Python's recursion limit (a
+    hostile .blend), reads as no record instead of raising."""
+    head, _ = _scene()
+    key = head.data.shape_keys
+    from gdpnet_blender import baking
+    for text in ("[" * 100000 + "]" * 100000, "[1, 2]", "{not json", "7"):
+        key[baking.RECORD] = text
+        h.check(h.gdpnet_blender.record(head) is None, f"the record {text[:12]!r}... did not read as None")
+
+
 try:
     h.main(globals())
 finally:

@@ -122,15 +122,20 @@ def sync_folder(folder: str) -> None:
         os.close(fd)
 
 
+def _fsync_file(path: str) -> None:
+    """fsyncs the file ``path`` (OSError when it cannot be opened or synced)."""
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
 def commit(tmp: str, path: str) -> None:
     """fsyncs the finished temporary file ``tmp``, renames it over ``path`` and fsyncs the
     folder. WriteError (``tmp`` removed) when a step fails."""
     try:
-        fd = os.open(tmp, os.O_RDONLY)
-        try:
-            os.fsync(fd)
-        finally:
-            os.close(fd)
+        _fsync_file(tmp)
         os.replace(tmp, path)
     except OSError as exc:
         with contextlib.suppress(OSError):
@@ -223,11 +228,7 @@ class FileSet:
         fails (the parts not yet renamed are removed)."""
         for tmp, path in self._parts:
             try:
-                fd = os.open(tmp, os.O_RDONLY)
-                try:
-                    os.fsync(fd)
-                finally:
-                    os.close(fd)
+                _fsync_file(tmp)
             except OSError as exc:
                 self.abort()
                 raise WriteError(path, _reason(exc), _errno(exc)) from None

@@ -32,7 +32,7 @@ import traceback
 from dataclasses import dataclass
 from typing import Callable, Optional
 
-from . import ablation, alignment, atomic, bake, bench, check, console, experiment, frontends, realspeech, synth
+from . import ablation, alignment, atomic, bake, bench, check, console, experiment, frontends, jsonfile, realspeech, synth
 from ._native import Cancelled, demo_head, find_mouth_loop, read_mesh
 
 #: Exit statuses (see the module docstring).
@@ -121,8 +121,10 @@ def _run_synth(args) -> int:
     else:
         template, faces = read_mesh(args.template)
         if args.mouth_loop:
-            with open(args.mouth_loop) as f:
-                loop = json.load(f)
+            what = "a mouth loop (a JSON list of vertex indices)"
+            loop = jsonfile.read_json(args.mouth_loop, what)
+            if not isinstance(loop, list) or not all(isinstance(i, int) and not isinstance(i, bool) for i in loop):
+                raise ValueError(f"{args.mouth_loop} is not {what}")
         else:
             loop = find_mouth_loop(template, faces)
             console.say(f"synth: mouth loop found on {args.template}: {len(loop)} vertices")

@@ -99,6 +99,13 @@ def test_synth_refuses(capsys, tmp_path):
     _refused(capsys, "synth", "--template", tmp_path / "nope.ply", "--out", tmp_path / "c", match="nope.ply")
     _refused(capsys, "synth", "--demo-head", "--subjects", "2", "--out", tmp_path / "c",
              match="subjects must be at least 3")
+    head = gdpnet.demo_head()
+    mesh = tmp_path / "head.ply"
+    gdpnet.write_mesh(str(mesh), head["vertices"], head["faces"])
+    for name, text in (("cut.json", '{"a": 1'), ("words.json", '[1, "x"]'), ("dict.json", '{"loop": [1]}')):
+        (tmp_path / name).write_text(text)
+        _refused(capsys, "synth", "--template", mesh, "--mouth-loop", tmp_path / name, "--out", tmp_path / "c",
+                 match=f"{name} is not a mouth loop")
 
 
 def test_predict_refuses_and_runs(capsys, native_model, tmp_path):

@@ -100,9 +100,10 @@ def record(obj):
     if key is None or RECORD not in key.keys():
         return None
     try:
-        return json.loads(key[RECORD])
-    except (TypeError, ValueError):
+        rec = json.loads(key[RECORD])
+    except (TypeError, ValueError, RecursionError):  # not ours, or damaged (nested too deep)
         return None
+    return rec if isinstance(rec, dict) else None
 
 
 # --- prepare: check, read, plan ------------------------------------------------------------
