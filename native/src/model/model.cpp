@@ -57,17 +57,21 @@ void take_params(const st::File& f, const ParamLayout& layout, const std::string
   take_params(f, present_tensors(layout), prefix, buf, what);
 }
 
+// The tensor of parameter p in f, its shape checked against the layout's.
+static const st::Tensor& find_param(const st::File& f, const ParamInfo& p, const std::string& prefix,
+                                    const std::string& what) {
+  const std::string name = prefix + p.name;
+  auto it = f.tensors.find(name);
+  if (it == f.tensors.end()) throw FormatError(what + ": tensor '" + name + "' is missing");
+  if (it->second.shape != p.shape)
+    throw FormatError(what + ": tensor '" + name + "' has shape " + shape_str(it->second.shape) +
+                      ", the config needs " + shape_str(p.shape));
+  return it->second;
+}
+
 void check_params(const st::File& f, const ParamLayout& layout, const std::string& prefix,
                   const std::string& what) {
-  for (int i : layout.present()) {
-    const ParamInfo& p = layout[i];
-    const std::string name = prefix + p.name;
-    auto it = f.tensors.find(name);
-    if (it == f.tensors.end()) throw FormatError(what + ": tensor '" + name + "' is missing");
-    if (it->second.shape != p.shape)
-      throw FormatError(what + ": tensor '" + name + "' has shape " + shape_str(it->second.shape) +
-                        ", the config needs " + shape_str(p.shape));
-  }
+  for (int i : layout.present()) (void)find_param(f, layout[i], prefix, what);
 }
 
 void put_params(st::File& f, const std::vector<ParamInfo>& tensors, const std::string& prefix, const float* buf) {
@@ -78,13 +82,8 @@ void put_params(st::File& f, const std::vector<ParamInfo>& tensors, const std::s
 void take_params(const st::File& f, const std::vector<ParamInfo>& tensors, const std::string& prefix, float* buf,
                  const std::string& what) {
   for (const ParamInfo& p : tensors) {
-    const std::string name = prefix + p.name;
-    auto it = f.tensors.find(name);
-    if (it == f.tensors.end()) throw FormatError(what + ": tensor '" + name + "' is missing");
-    if (it->second.shape != p.shape)
-      throw FormatError(what + ": tensor '" + name + "' has shape " + shape_str(it->second.shape) +
-                        ", the config needs " + shape_str(p.shape));
-    std::copy(it->second.data.begin(), it->second.data.end(), buf + p.offset);
+    const st::Tensor& t = find_param(f, p, prefix, what);
+    std::copy(t.data.begin(), t.data.end(), buf + p.offset);
   }
 }
 
