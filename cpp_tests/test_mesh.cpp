@@ -254,37 +254,31 @@ TEST(Mesh, ListLengthsBeyondTheFileAreRefused) {
       "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\n"
       "property float z\nelement face 1\nproperty list uchar int vertex_indices\n"
       "end_header\n0 0 0\n1 0 0\n0 1 0\n";
+  // read_mesh of `bytes` must throw a FormatError whose message holds `message`.
+  auto refused = [&](const std::string& bytes, const std::string& message) {
+    write_bytes(tmp("len.ply"), bytes);
+    expect_format_error([] { read_mesh(tmp("len.ply")); }, message);
+  };
+  // head with its first `what` replaced by `by`
+  auto edited = [&](const std::string& what, const std::string& by) {
+    std::string h = head;
+    return h.replace(h.find(what), what.size(), by);
+  };
   write_bytes(tmp("len_ok.ply"), head + "3 0 1 2\n");
   EXPECT_EQ(read_mesh(tmp("len_ok.ply")).F.rows(), 1);
-  write_bytes(tmp("len_huge.ply"), head + "23011111111111111111111111111111111111111111 0 1 2\n");
-  expect_format_error([] { read_mesh(tmp("len_huge.ply")); }, "bad PLY list length");
-  write_bytes(tmp("len_type.ply"), head + "300 0 1 2\n");  // more than a uchar holds
-  expect_format_error([] { read_mesh(tmp("len_type.ply")); }, "for a uchar length");
-  write_bytes(tmp("len_past.ply"), head + "200 0 1 2\n");
-  expect_format_error([] { read_mesh(tmp("len_past.ply")); }, "runs past the end");
-  write_bytes(tmp("len_short.ply"), head);  // the face record is missing
-  expect_format_error([] { read_mesh(tmp("len_short.ply")); }, "truncated ASCII PLY");
-  write_bytes(tmp("len_sign.ply"), head + "3 0 1 2-3\n");  // operator>> would read "2", then "-3"
-  expect_format_error([] { read_mesh(tmp("len_sign.ply")); }, "bad PLY int value '2-3'");
-  std::string bad_float = head;
-  bad_float.replace(bad_float.find("1 0 0"), 5, "1 0x 0");
-  write_bytes(tmp("len_float.ply"), bad_float + "3 0 1 2\n");
-  expect_format_error([] { read_mesh(tmp("len_float.ply")); }, "bad PLY float value '0x'");
-  std::string no_props = head;
-  no_props.insert(no_props.find("end_header"), "element junk 1000000000000\n");
-  write_bytes(tmp("len_noprops.ply"), no_props + "3 0 1 2\n");
-  expect_format_error([] { read_mesh(tmp("len_noprops.ply")); }, "no properties");
+  refused(head + "23011111111111111111111111111111111111111111 0 1 2\n", "bad PLY list length");
+  refused(head + "300 0 1 2\n", "for a uchar length");  // more than a uchar holds
+  refused(head + "200 0 1 2\n", "runs past the end");
+  refused(head, "truncated ASCII PLY");  // the face record is missing
+  refused(head + "3 0 1 2-3\n", "bad PLY int value '2-3'");  // operator>> would read "2", then "-3"
+  refused(edited("1 0 0", "1 0x 0") + "3 0 1 2\n", "bad PLY float value '0x'");
+  refused(edited("end_header", "element junk 1000000000000\nend_header") + "3 0 1 2\n", "no properties");
 
   // A word left over on a property line, or an element declared twice: OpenMesh's header
   // reader loops on both.
-  std::string extra_word = head;
-  extra_word.replace(extra_word.find("vertex_indices"), 14, "vertex_indices face");
-  write_bytes(tmp("len_word.ply"), extra_word + "3 0 1 2\n");
-  expect_format_error([] { read_mesh(tmp("len_word.ply")); }, "malformed PLY property line");
-  std::string twice = head;
-  twice.insert(twice.find("end_header"), "element vertex 3\nproperty float x\n");
-  write_bytes(tmp("len_twice.ply"), twice + "3 0 1 2\n");
-  expect_format_error([] { read_mesh(tmp("len_twice.ply")); }, "declared twice");
+  refused(edited("vertex_indices", "vertex_indices face") + "3 0 1 2\n", "malformed PLY property line");
+  refused(edited("end_header", "element vertex 3\nproperty float x\nend_header") + "3 0 1 2\n",
+          "declared twice");
 
   // Binary, little and big endian, with an int length: 2^30 entries in a 100-byte file.
   for (const bool big : {false, true}) {
@@ -295,12 +289,9 @@ TEST(Mesh, ListLengthsBeyondTheFileAreRefused) {
     b += std::string(36, '\0');  // three vertices at the origin
     const char len[4] = {big ? '\x40' : '\0', '\0', '\0', big ? '\0' : '\x40'};
     b += std::string(len, 4) + std::string(12, '\0');
-    write_bytes(tmp("len_bin.ply"), b);
-    expect_format_error([] { read_mesh(tmp("len_bin.ply")); }, "runs past the end");
+    refused(b, "runs past the end");
     const char neg[4] = {'\xff', '\xff', '\xff', '\xff'};
-    b.replace(b.size() - 16, 4, std::string(neg, 4));
-    write_bytes(tmp("len_neg.ply"), b);
-    expect_format_error([] { read_mesh(tmp("len_neg.ply")); }, "negative PLY list length");
+    refused(b.replace(b.size() - 16, 4, std::string(neg, 4)), "negative PLY list length");
   }
 }
 

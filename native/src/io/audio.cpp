@@ -83,7 +83,7 @@ void check_riff_lists(const std::string& path, int64_t file_size) {
   };
   int64_t pos = 12;
   while (pos + 8 <= file_size) {  // every step moves at least 8 bytes on
-    unsigned char c[12];
+    unsigned char c[8];
     if (std::fseek(fp, long(pos), SEEK_SET) != 0 || std::fread(c, 1, 8, fp) != 8) return;
     const int64_t size = u32(c + 4);
     if (std::memcmp(c, "LIST", 4) == 0) {

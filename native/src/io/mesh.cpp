@@ -65,6 +65,14 @@ int ply_type_size(const std::string& t) {
   return -1;
 }
 
+bool ply_is_float(const std::string& t) {
+  return t == "float" || t == "float32" || t == "double" || t == "float64";
+}
+
+bool ply_is_signed_int(const std::string& t) {
+  return t == "char" || t == "int8" || t == "short" || t == "int16" || t == "int" || t == "int32";
+}
+
 // One property of a PLY element: a scalar of `item` type, or a list whose length has
 // `count` type and whose entries have `item` type.
 struct PlyProperty {
@@ -76,15 +84,12 @@ struct PlyProperty {
 struct PlyElement {
   std::string name;
   int64_t count = 0;
-  int64_t min_record_bytes = 0;  // binary: smallest possible record (lists: 3 entries
-                                 // for faces, 0 otherwise)
   std::vector<PlyProperty> props;
 };
 
 struct PlyScan {
   bool binary = false;
   bool big_endian = false;
-  int64_t header_bytes = 0;
   int64_t n_vertices = -1;
   int64_t n_faces = 0;
   std::vector<PlyElement> elements;
@@ -148,16 +153,13 @@ PlyScan scan_ply(const std::string& path, std::istream& in) {
       // Exactly 3 or 5 tokens: OpenMesh reads the header token by token, so a word left over
       // on a property line would be read as the next keyword (its reader then loops).
       if (t.size() == 5 && t[1] == "list") {
-        int cs = ply_type_size(t[2]), is = ply_type_size(t[3]);
-        if (cs < 0 || is < 0) fail_read(path, "unknown PLY list type in '" + line + "'");
-        if (t[2] == "float" || t[2] == "float32" || t[2] == "double" || t[2] == "float64")
+        if (ply_type_size(t[2]) < 0 || ply_type_size(t[3]) < 0)
+          fail_read(path, "unknown PLY list type in '" + line + "'");
+        if (ply_is_float(t[2]))
           fail_read(path, "PLY list length type must be an integer type in '" + line + "'");
-        e.min_record_bytes += cs + (e.name == "face" ? 3 * is : 0);
         e.props.push_back({true, t[2], t[3]});
       } else if (t.size() == 3) {
-        int sz = ply_type_size(t[1]);
-        if (sz < 0) fail_read(path, "unknown PLY property type '" + t[1] + "'");
-        e.min_record_bytes += sz;
+        if (ply_type_size(t[1]) < 0) fail_read(path, "unknown PLY property type '" + t[1] + "'");
         e.props.push_back({false, "", t[1]});
       } else {
         fail_read(path, "malformed PLY property line '" + line + "'");
@@ -173,7 +175,6 @@ PlyScan scan_ply(const std::string& path, std::istream& in) {
     if (e.count > 0 && e.props.empty())
       fail_read(path, "PLY element '" + e.name + "' has " + std::to_string(e.count) +
                           " records but no properties");
-  s.header_bytes = bytes;
   return s;
 }
 
@@ -230,15 +231,13 @@ void walk_ply_body(const std::string& path, const PlyScan& s, const std::string&
             raw |= big_endian ? b << (8 * (cs - 1 - k)) : b << (8 * k);
           }
           pos += cs;
-          int64_t len = int64_t(raw);
-          const bool is_signed = p.count == "char" || p.count == "int8" || p.count == "short" ||
-                                 p.count == "int16" || p.count == "int" || p.count == "int32";
-          if (is_signed && ((raw >> (8 * cs - 1)) & 1u))
+          const int64_t len = int64_t(raw);
+          if (ply_is_signed_int(p.count) && ((raw >> (8 * cs - 1)) & 1u))
             fail_read(path, "negative PLY list length" + where(e, r));
           const int64_t is = ply_type_size(p.item);
           if (len > int64_t(n - pos) / is)
-            fail_read(path, "PLY list of " + std::to_string(len) + " entries runs past the end "
-                            "of the file" + where(e, r));
+            fail_read(path, "truncated binary PLY: a list of " + std::to_string(len) +
+                                " entries runs past the end of the file" + where(e, r));
           pos += size_t(len * is);
         }
       }
@@ -256,7 +255,7 @@ void walk_ply_body(const std::string& path, const PlyScan& s, const std::string&
   // inside a token such as "3-3" and takes its rest ("-3") as the next list length.
   auto check_value = [&](const std::string& tok, const std::string& type, const PlyElement& e,
                          int64_t r) {
-    const bool integer = type != "float" && type != "float32" && type != "double" && type != "float64";
+    const bool integer = !ply_is_float(type);
     char* end = nullptr;
     errno = 0;
     if (integer) (void)std::strtoll(tok.c_str(), &end, 10);
@@ -363,19 +362,6 @@ Mesh read_mesh(const std::string& path) {
     if (!in) fail_read(path, "cannot open file");
     if (ext == ".ply") {
       PlyScan s = scan_ply(path, in);
-      if (s.binary) {
-        int64_t need = 0;
-        for (const PlyElement& e : s.elements) {
-          if (e.min_record_bytes > 0 &&
-              e.count > (std::numeric_limits<int64_t>::max() - need) / e.min_record_bytes)
-            fail_read(path, "PLY element counts overflow");
-          need += e.count * e.min_record_bytes;
-        }
-        if (file_size - s.header_bytes < need)
-          fail_read(path, "truncated binary PLY: header needs at least " + std::to_string(need) +
-                              " data bytes, file has " +
-                              std::to_string(file_size - s.header_bytes));
-      }
       const std::string body{std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>()};
       walk_ply_body(path, s, body);
       want_v = s.n_vertices;
