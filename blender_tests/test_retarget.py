@@ -33,7 +33,6 @@ from gdpnet_blender import baking  # noqa: E402
 TEXT = "My mother bought a warm pie for the boy, who saw a blue moon."
 FPS = 30
 BILABIAL = {"m", "b", "p"}
-STOP_CLOSURE_S = 0.045  # the articulation track's Coarticulation::stop_closure_s
 OPEN = {"a", "ɑ", "ɑː", "æ", "aɪ", "aʊ", "ɔ", "ɔː", "ɒ"}
 
 
@@ -74,7 +73,7 @@ def frames_of(kinds, start_frame=1):
         seg = ipa.strip("ˈˌː")
         if seg in kinds or ipa in kinds:
             if seg in BILABIAL:
-                a, b = (t0 - STOP_CLOSURE_S, t0) if seg in phonemes.STOPS else (t0, t1)
+                a, b = (t0 - phonemes.STOP_CLOSURE_S, t0) if seg in phonemes.STOPS else (t0, t1)
                 t = (a - phonemes.CLOSURE_LEAD_S + b) / 2
             else:
                 t = (t0 + t1) / 2 - 0.05

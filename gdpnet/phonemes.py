@@ -20,8 +20,8 @@ Timing (docs/spec.md §5, the articulation track of the synthetic corpus):
   the sound *is* the closure (a nasal murmur): its hold is ``[s_i - CLOSURE_LEAD_S,
   s_{i+1}]``. A stop's event marks its *release*: espeak-ng puts the silent closure of /p/
   and /b/ (30-50 ms) at the end of the phoneme before, and the event at the burst, so the
-  hold of /p b/ is ``[s_i - closure_s - CLOSURE_LEAD_S, s_i]`` with ``closure_s`` = 0.045 s
-  (``Coarticulation::stop_closure_s``).
+  hold of /p b/ is ``[s_i - closure_s - CLOSURE_LEAD_S, s_i]`` with ``closure_s`` =
+  ``STOP_CLOSURE_S`` (0.045 s).
 
 Each candidate is scored by how far the mouth gets into the shape at the frame shown:
 the class's strength of the segment times the Gaussian blend of its hold at the frame
@@ -74,6 +74,9 @@ STOPS = frozenset({"p", "b"})
 #: How long before a bilabial's closure sounds the lips are shut (the articulation track's
 #: ``Coarticulation::closure_lead_s``).
 CLOSURE_LEAD_S = 0.015
+
+#: The silent closure before an espeak-ng /p b/ event (``Coarticulation::stop_closure_s``).
+STOP_CLOSURE_S = 0.045
 
 #: Length of the last phoneme when the clip's duration is not given (the track's rule).
 LAST_PHONEME_S = 0.15
@@ -167,7 +170,7 @@ def _clip_end(events, duration_s) -> float:
 
 
 def candidates(phonemes, fps: float, classes: Sequence[str] = DEFAULT_CLASSES,
-               duration_s: Optional[float] = None, lead_s: float = 0.05, closure_s: float = 0.045) -> list[dict]:
+               duration_s: Optional[float] = None, lead_s: float = 0.05, closure_s: float = STOP_CLOSURE_S) -> list[dict]:
     """Every segment of ``phonemes`` in one of ``classes``, with its hold, best frame and
     score (see the module docstring): dicts with index (of the phoneme), phoneme, segment,
     cls, hold (a, b), k (frame index from the clip's start, time k / fps) and score.
@@ -221,7 +224,7 @@ def candidates(phonemes, fps: float, classes: Sequence[str] = DEFAULT_CLASSES,
 
 def pick_frames(phonemes, fps: float, start_frame: int = 1, per_class: int = 2,
                 classes: Sequence[str] = DEFAULT_CLASSES, duration_s: Optional[float] = None,
-                lead_s: float = 0.05, closure_s: float = 0.045, min_score: float = 0.5) -> list[dict]:
+                lead_s: float = 0.05, closure_s: float = STOP_CLOSURE_S, min_score: float = 0.5) -> list[dict]:
     """The frames that show each class of ``classes`` most clearly, sorted by time.
 
     ``phonemes``: gdpnet.synthesize's (ipa, start_s[, stressed]) tuples or read_phonemes'

@@ -117,15 +117,15 @@ MatR<float> track(const std::vector<speech::PhonemeEvent>& ph, double duration_s
         for (int c = 0; c < kChannels; ++c)
           if (c != kClose) raw(k, c) = tg[size_t(c)];
       if (tg[kClose] <= 0) continue;
-      // The closure as it sounds (Coarticulation::closure_lead_s): [c0, c1] without the
-      // anticipation, then the leads of the lips' own motion.
-      double c0 = a + lead, c1 = b + lead;
+      // The closure as it sounds (Coarticulation::closure_lead_s): [a, b] without the
+      // anticipation (the style's offset kept), then the leads of the lips' own motion.
+      double c0 = a + co.anticipation_s, c1 = b + co.anticipation_s;
       if (co.stops_at_release && (segs[s] == "p" || segs[s] == "b")) {
         c1 = c0;
         c0 -= co.stop_closure_s;
       }
-      c0 -= style.timing_offset_s + co.closure_lead_s;
-      c1 -= style.timing_offset_s + co.release_lead_s;
+      c0 -= co.closure_lead_s;
+      c1 -= co.release_lead_s;
       for (int64_t k = std::max<int64_t>(0, int64_t(std::ceil(c0 / dt))); k < std::min<int64_t>(n, int64_t(std::ceil(c1 / dt))); ++k)
         raw(k, kClose) = std::max(raw(k, kClose), double(tg[kClose]));
     }
