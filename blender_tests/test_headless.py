@@ -291,6 +291,62 @@ def test_bake_saved_by_an_older_blender_plays_and_rebakes(tmp):
     check_saved(new, "head", expected(FX("speech.wav"), 25.0, head, "carol"), 3, tmp)
 
 
+def _spoken(folder, name, text):
+    """espeak-ng's rendering of ``text``: (NAME.wav, NAME.phonemes.json) in ``folder``."""
+    import wave
+
+    from gdpnet import phonemes
+
+    utt = gdpnet.synthesize(text)
+    wav = os.path.join(folder, name + ".wav")
+    with wave.open(wav, "wb") as w:
+        w.setnchannels(1)
+        w.setsampwidth(2)
+        w.setframerate(int(utt["sample_rate"]))
+        w.writeframes(np.round(np.clip(np.asarray(utt["samples"]), -1, 1) * 32767).astype("<i2").tobytes())
+    timing = os.path.join(folder, name + ".phonemes.json")
+    phonemes.write_phonemes(timing, utt, text=text)
+    return wav, timing
+
+
+def test_lip_seal_from_a_timing_file_and_beside_each_clip(tmp):
+    """--seal FILE: the saved .blend animates exactly as the sealed plan (its seal key
+    included); --seal auto in a batch: each clip's <name>.phonemes.json, a clip without one
+    baked unsealed with a warning; seal options that cannot apply are refused."""
+    wav, timing = _spoken(tmp, "bob", "Bob may buy a warm loaf of bread.")
+    out = os.path.join(tmp, "sealed.blend")
+    from gdpnet import lipseal
+
+    n = len(lipseal.read_timing(timing).holds)
+    r = bake_cmd("--demo-head", "--audio", wav, "--seal", timing, "--fps", "30", "--out", out)
+    check(n >= 5 and r.returncode == 0 and f"lip seal over {n} bilabials" in r.stdout, "a sealed bake", r)
+    head = gdpnet.demo_head()["vertices"]
+    plan = core.plan_bake(None, head, audio=wav, scene_fps=30.0, seal=timing)
+    plain = core.plan_bake(None, head, audio=wav, scene_fps=30.0)
+    check(not np.allclose(plan.frame_vertices(), plain.frame_vertices()), "the seal changes nothing")
+    check_saved(out, "demo_head", plan.frame_vertices(), 1, tmp)
+    clips = os.path.join(tmp, "clips")
+    os.makedirs(clips)
+    _spoken(clips, "a", "Mum bought a map.")
+    os.symlink(FX("short1.wav"), os.path.join(clips, "b.wav"))
+    batch = os.path.join(tmp, "batch")
+    r = bake_cmd("--demo-head", "--batch-dir", clips, "--seal", "auto", "--out", batch, "--no-sound")
+    check(r.returncode == 0 and sorted(os.listdir(batch)) == ["a.blend", "b.blend"], "a sealed batch", r)
+    check("lip seal over" in r.stdout and "b.wav: no <name>.phonemes.json or <name>.alignment.json beside it; "
+          "baked without the lip seal" in r.stderr, "--seal auto's sidecars and warning", r)
+    never = os.path.join(tmp, "never.blend")
+    for extra, message in ((["--audio", wav, "--seal", os.path.join(tmp, "none.json"), "--out", never],
+                            "lip seal: phoneme timing file"),
+                           (["--audio", wav, "--seal", timing, "--transcript", "bob", "--out", never], "not both"),
+                           (["--audio", wav, FX("short1.wav"), "--seal", timing, "--out", batch],
+                            "in a batch use --seal auto"),
+                           (["--audio", wav, "--seal", FX("head.ply"), "--out", never], "head.ply")):
+        r = bake_cmd("--demo-head", *extra)
+        check(r.returncode == 2 and message in r.stderr and "Traceback" not in r.stderr,
+              f"{extra}: expected exit 2 with {message!r}", r)
+    check(not os.path.exists(never), "a refused bake wrote its output")
+
+
 def test_refused_inputs_exit_2_with_the_message(tmp):
     out = os.path.join(tmp, "never.blend")
     base = ["--audio", FX("speech.wav"), "--out", out]

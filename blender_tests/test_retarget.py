@@ -11,6 +11,8 @@ sentence, and checked:
 * the lips close at /m b p/ where the model closes them (gap within 15% of its range above
   its least, and at most 10% of the range wider than the model's) and open at the
   open vowels; left and right stay symmetric;
+* baked again with the lip seal (gdpnet.lipseal, from the sentence's phoneme file), the
+  lips close at every /m b p/ (within 15% of the range);
 * the user's keys, their values and their action are as before after Clear.
 
     blender -b --factory-startup --python-exit-code 1 -P blender_tests/test_retarget.py -- --fixtures DIR
@@ -63,21 +65,17 @@ def sentence():
 def frames_of(kinds, start_frame=1):
     """Scene frames in the middle of each phoneme of ``kinds`` as the corpus the model
     learned from animates it: the articulation leads the sound by 50 ms, but the lips are
-    shut while a bilabial's closure sounds (espeak-ng's /p b/ event is the burst, the
-    closure the 45 ms before it; gdpnet.phonemes)."""
+    shut while a bilabial's closure sounds (the holds of gdpnet.phonemes.candidates)."""
     s = sentence()
     ph = s["phonemes"]
+    if kinds is BILABIAL:
+        return [start_frame + c["k"] for c in phonemes.candidates(ph, FPS, ("bilabial",), s["seconds"])]
     out = []
     for i, (ipa, t0) in enumerate(ph):
         t1 = ph[i + 1][1] if i + 1 < len(ph) else s["seconds"]
         seg = ipa.strip("ˈˌː")
         if seg in kinds or ipa in kinds:
-            if seg in BILABIAL:
-                a, b = (t0 - phonemes.STOP_CLOSURE_S, t0) if seg in phonemes.STOPS else (t0, t1)
-                t = (a - phonemes.CLOSURE_LEAD_S + b) / 2
-            else:
-                t = (t0 + t1) / 2 - 0.05
-            out.append(start_frame + int(round(t * FPS)))
+            out.append(start_frame + int(round(((t0 + t1) / 2 - 0.05) * FPS)))
     return out
 
 
@@ -122,16 +120,33 @@ def weights_at(obj, rec, frame):
     return {n: key.key_blocks[n].value for n in (rec["driven"] or rec["keys"])}
 
 
-def check_character(ch, expect_target, target="auto"):
+def phoneme_file():
+    """TEXT's phoneme timing as the lip seal reads it (a file of gdpnet.phonemes.write_phonemes)."""
+    s = sentence()
+    path = os.path.join(os.path.dirname(s["path"]), "sentence.phonemes.json")
+    if not os.path.isfile(path):
+        phonemes.write_phonemes(path, {"text": TEXT, "seconds": s["seconds"],
+                                       "phonemes": [(p, t, False) for p, t in s["phonemes"]]})
+    return path
+
+
+def check_character(ch, expect_target, target="auto", seal=False):
+    """Bakes ``ch`` and checks it (the module docstring); ``seal``: with the lip seal from the
+    sentence's phoneme timing, where every bilabial must close (within 15% of the range)."""
     scene = bpy.context.scene
     scene.render.fps, scene.render.fps_base = FPS, 1.0
     obj = make_character(ch)
     other = user_animation(obj)
     before = h.snapshot()
     s = sentence()
-    plan = baking.prepare(obj, model=_ready_model(), audio=s["path"], scene=scene, start_frame=1, target=target)
+    plan = baking.prepare(obj, model=_ready_model(), audio=s["path"], scene=scene, start_frame=1, target=target,
+                          seal=phoneme_file() if seal else None)
+    name = ch["name"] + (" (lip seal)" if seal else "")
+    if seal:
+        got = plan.bake.seal or {}
+        h.check(got.get("bilabials") == len(frames_of(BILABIAL)), f"{name}: the seal's record {got}")
     h.check(plan.mode == "retarget" and plan.target == expect_target,
-            f"{ch['name']}: target {getattr(plan, 'target', plan.mode)}, expected {expect_target}")
+            f"{name}: target {getattr(plan, 'target', plan.mode)}, expected {expect_target}")
     rec = baking.apply(obj, plan, scene=scene)
     key = obj.data.shape_keys
     basis = h.key_data(key.reference_key).reshape(-1, 3).astype(np.float64)
@@ -154,11 +169,11 @@ def check_character(ch, expect_target, target="auto"):
         m = nat.measure_displacements(lm, np.ascontiguousarray(((ev - basis) @ to_head.T)[None], np.float32))[0]
         gaps.append(m[0])
         asym.append(m[nat.MEASURE_NAMES.index("corner_asymmetry")])
-    h.check(worst <= h.TOL, f"{ch['name']}: evaluated mesh differs from basis + weighted keys by {worst:.2e} m")
+    h.check(worst <= h.TOL, f"{name}: evaluated mesh differs from basis + weighted keys by {worst:.2e} m")
     gaps = np.asarray(gaps)
     model_gap = plan.targets[:, 0]
     r = float(np.corrcoef(gaps, model_gap)[0, 1])
-    h.check(r >= 0.95, f"{ch['name']}: lip-gap correlation with the model {r:.3f} < 0.95")
+    h.check(r >= 0.95, f"{name}: lip-gap correlation with the model {r:.3f} < 0.95")
     lo, span = gaps.min(), np.ptp(gaps)
     mlo, mspan = model_gap.min(), np.ptp(model_gap)
     # Each closure at the model's most closed frame within one frame of the closure's middle
@@ -169,7 +184,7 @@ def check_character(ch, expect_target, target="auto"):
     bil = [(gaps[f - 1] - lo) / span for f in closures]
     mbil = [(model_gap[f - 1] - mlo) / mspan for f in closures]
     opn = [(gaps[f - 1] - lo) / span for f in frames_of(OPEN)]
-    print(f"{ch['name']}: {len(plan.keys)} keys, lip-gap r {r:.3f}; the character's gap at the {len(bil)} "
+    print(f"{name}: {len(plan.keys)} keys, lip-gap r {r:.3f}; the character's gap at the {len(bil)} "
           f"bilabials {min(bil):.0%}-{max(bil):.0%} of its range (the model's {min(mbil):.0%}-{max(mbil):.0%}, "
           f"{sum(b <= 0.15 for b in bil)} within 15%), at the {len(opn)} open vowels {min(opn):.0%}-{max(opn):.0%}")
     for f in closures:
@@ -177,22 +192,24 @@ def check_character(ch, expect_target, target="auto"):
         # the closures the model makes survive: the character's gap there, in its range, is
         # within 15% of the range where the model's is, and no wider than the model's + 10%
         # (the smoothness term rounds a closure of one or two frames by a few per cent)
-        h.check(rel <= 0.15 or mrel > 0.15, f"{ch['name']}: the model closes at the bilabial frame {f} "
-                                           f"({mrel:.0%} of its range) but the character opens to {rel:.0%}")
-        h.check(rel <= mrel + 0.10, f"{ch['name']}: at the bilabial frame {f} the character's gap is "
+        h.check(rel <= 0.15 or (mrel > 0.15 and not seal),
+                f"{name}: the model closes at the bilabial frame {f} ({mrel:.0%} of its range) but the "
+                f"character opens to {rel:.0%}" if mrel <= 0.15 else
+                f"{name}: the lip seal leaves the bilabial frame {f} open ({rel:.0%} of the range)")
+        h.check(rel <= mrel + 0.10, f"{name}: at the bilabial frame {f} the character's gap is "
                                     f"{rel:.0%} of its range, the model's {mrel:.0%}")
     opens = frames_of(OPEN)
     h.check(opens and np.mean([(gaps[f - 1] - lo) / span for f in opens]) >= 0.4,
-            f"{ch['name']}: the open vowels do not open the mouth")
+            f"{name}: the open vowels do not open the mouth")
     h.check(float(np.abs(asym).max()) <= 0.05 * span + 1e-6,
-            f"{ch['name']}: left and right differ (corner asymmetry {np.abs(asym).max():.4f})")
+            f"{name}: left and right differ (corner asymmetry {np.abs(asym).max():.4f})")
     for a, b in [g for g in retarget.symmetric_pairs(plan.keys) if len(g) == 2]:
         h.check(np.array_equal(plan.weights[:, a], plan.weights[:, b]),
-                f"{ch['name']}: {plan.keys[a]} and {plan.keys[b]} have different weights")
+                f"{name}: {plan.keys[a]} and {plan.keys[b]} have different weights")
     if other is not None:
-        h.check(other not in driven, f"{ch['name']}: the bake drives the user's animated key {other}")
+        h.check(other not in driven, f"{name}: the bake drives the user's animated key {other}")
     baking.clear(obj, scene)
-    h.assert_same(before, h.snapshot(), f"{ch['name']}: the user's data after Clear")
+    h.assert_same(before, h.snapshot(), f"{name}: the user's data after Clear")
     return r
 
 
@@ -208,18 +225,22 @@ def _head_map(obj):
 
 def test_arkit_head_keys():
     check_character(characters.to_blender(characters.arkit_head()), "keys")
+    check_character(characters.to_blender(characters.arkit_head()), "keys", seal=True)
 
 
 def test_remeshed_viseme_head():
     check_character(characters.viseme_head(), "keys")
+    check_character(characters.viseme_head(), "keys", seal=True)
 
 
 def test_closed_mouth_with_lips_group():
     check_character(characters.closed_head(), "keys")
+    check_character(characters.closed_head(), "keys", seal=True)
 
 
 def test_head_without_keys_gets_a_rig():
     check_character(characters.to_blender(characters.plain_head()), "rig", target="rig")
+    check_character(characters.to_blender(characters.plain_head()), "rig", target="rig", seal=True)
 
 
 def test_refusals():

@@ -34,10 +34,12 @@ import wave
 from dataclasses import dataclass, field
 from typing import List, Sequence, Tuple
 
+import numpy as np
+
 from . import atomic, console, jsonfile, realclips
 
 __all__ = ["Alignment", "AlignmentError", "AlignerUnavailable", "PIN", "SILENCE_WORDS", "is_silence",
-           "read_alignment", "write_alignment", "align_clip", "read_pocketsphinx_phones",
+           "read_alignment", "write_alignment", "align_clip", "align_audio", "read_pocketsphinx_phones",
            "boundary_difference", "add_arguments", "run"]
 
 #: The aligner the environment of scripts/real_speech_env.sh pins.
@@ -209,14 +211,33 @@ def align_clip(clip: realclips.Clip, decoder=None) -> Alignment:
     """Aligns a clip's transcript to its audio with pocketsphinx (word level, then phone
     level). ``decoder``: a pocketsphinx Decoder at 16 kHz to reuse (default: a new one).
     ValueError naming a transcript word the dictionary lacks, or when the alignment fails."""
+    return _align(_pcm(clip.path), clip.transcript, clip.id, clip.file, decoder)
+
+
+def align_audio(path: str, transcript: str, decoder=None) -> Alignment:
+    """Aligns ``transcript`` to any audio file the core decodes (WAV, FLAC, OGG; mixed to mono
+    and resampled to 16 kHz first), as align_clip does a clip's."""
+    from . import _native as nat
+
+    try:
+        samples, _ = nat.decode_audio(path, realclips.SAMPLE_RATE)
+    except (ValueError, OSError) as exc:
+        raise ValueError(f"{path}: {exc}") from None
+    pcm = (np.clip(np.asarray(samples, np.float64), -1.0, 1.0) * 32767.0).round().astype("<i2").tobytes()
+    name = os.path.basename(path)
+    return _align(pcm, transcript, name, name, decoder)
+
+
+def _align(pcm: bytes, transcript: str, name: str, audio: str, decoder=None) -> Alignment:
     ps = _pocketsphinx()
     if decoder is None:
         decoder = _decoder(ps)
-    words = realclips.words_of(clip.transcript)
+    words = realclips.words_of(transcript)
+    if not words:
+        raise ValueError(f"clip {name}: the transcript has no words")
     missing = [w for w in words if decoder.lookup_word(w) is None]
     if missing:
-        raise ValueError(f"clip {clip.id}: the aligner's dictionary has no word {missing[0]!r}")
-    pcm = _pcm(clip.path)
+        raise ValueError(f"clip {name}: the aligner's dictionary has no word {missing[0]!r}")
     duration = len(pcm) / 2 / realclips.SAMPLE_RATE
     try:
         decoder.set_align_text(" ".join(words))
@@ -228,11 +249,11 @@ def align_clip(clip: realclips.Clip, decoder=None) -> Alignment:
             decoder.end_utt()
         result = decoder.get_alignment()
     except RuntimeError as exc:
-        raise ValueError(f"clip {clip.id}: pocketsphinx could not align the transcript ({exc})") from None
+        raise ValueError(f"clip {name}: pocketsphinx could not align the transcript ({exc})") from None
     if result is None:
-        raise ValueError(f"clip {clip.id}: pocketsphinx gave no alignment")
+        raise ValueError(f"clip {name}: pocketsphinx gave no alignment")
     frame = 1.0 / float(decoder.config["frate"])
-    out = Alignment(clip=clip.id, duration_s=duration, transcript=" ".join(words), audio=clip.file,
+    out = Alignment(clip=name, duration_s=duration, transcript=" ".join(words), audio=audio,
                     aligner=f"pocketsphinx {_version()} (acoustic model "
                             f"{os.path.basename(str(decoder.config['hmm']))}, dictionary "
                             f"{os.path.basename(str(decoder.config['dict']))})",
@@ -243,7 +264,7 @@ def align_clip(clip: realclips.Clip, decoder=None) -> Alignment:
         phones = [(p.name, p.start * frame, (p.start + p.duration) * frame) for p in w]
         segments.append((is_silence(w.name), w.name, a, b, phones))
     if not segments or not any(not s[0] for s in segments):
-        raise ValueError(f"clip {clip.id}: the alignment holds no words")
+        raise ValueError(f"clip {name}: the alignment holds no words")
     segments[0] = segments[0][:2] + (0.0,) + segments[0][3:]
     last = segments[-1]
     segments[-1] = last[:3] + (max(last[3], duration),) + last[4:]
@@ -258,7 +279,7 @@ def align_clip(clip: realclips.Clip, decoder=None) -> Alignment:
             pb = b if j == len(phones) - 1 else pb
             out.phones.append((_STRESS.sub("", p).upper(), pa, pb, k))
     if [w[0] for w in out.words] != words:
-        raise ValueError(f"clip {clip.id}: the alignment's words {[w[0] for w in out.words]} are not the "
+        raise ValueError(f"clip {name}: the alignment's words {[w[0] for w in out.words]} are not the "
                          f"transcript's")
     return out
 

@@ -407,6 +407,8 @@ class BakePlan:
     audio: Optional[str] = None
     feature_type: str = ""
     identity_names: list = field(default_factory=list)
+    extra_columns: list = field(default_factory=list)  # names of basis columns after the model's
+    seal: Optional[dict] = None  # the lip seal's record (gdpnet.lipseal.apply), or None
     _scales: Optional[np.ndarray] = field(default=None, repr=False, compare=False)
 
     @property
@@ -462,6 +464,12 @@ class BakePlan:
         out = cols.reshape(-1, self.num_vertices, 3) + self.template
         return np.ascontiguousarray(out, dtype=np.float32)
 
+    def column_names(self) -> list:
+        """The names of the basis columns (shape keys "gdpnet:<name>"): c00, c01, ... for the
+        model's, then the extra columns (the lip seal's "seal")."""
+        k = self.basis.shape[1] - len(self.extra_columns)
+        return [f"c{i:02d}" for i in range(k)] + list(self.extra_columns)
+
     def summary(self) -> dict:
         """A JSON-friendly record of the bake (stored with it in Blender)."""
         return {
@@ -469,6 +477,7 @@ class BakePlan:
             "scene_fps": self.scene_fps, "model_fps": self.model_fps, "model": self.model_path,
             "source": self.source, "audio": self.audio, "feature_type": self.feature_type,
             "style": {n: float(w) for n, w in zip(self.identity_names, self.style) if w != 0},
+            **({"lip_seal": dict(self.seal)} if self.seal is not None else {}),
         }
 
 
@@ -481,7 +490,9 @@ def plan_bake(model, template, *, audio=None, features=None, subject: Optional[s
               sentence: Optional[str] = None, style: Style = None, scene_fps: float = 24.0,
               start_frame: int = 1, mode: str = "basis", threads: int = 0,
               progress: Progress = None, cancel: Cancel = None,
-              check_frames: Optional[Callable[[int, int], None]] = None) -> BakePlan:
+              check_frames: Optional[Callable[[int, int], None]] = None, seal=None,
+              transcript: Optional[str] = None, mouth_loop: Optional[Sequence[int]] = None,
+              faces=None) -> BakePlan:
     """Validates every input, then predicts and resamples; nothing is written anywhere.
 
     model     a Model, the path of a model file, or None: the shipped ready model
@@ -492,6 +503,11 @@ def plan_bake(model, template, *, audio=None, features=None, subject: Optional[s
               gdpnet.Cancelled. Raises BakeError for any input the bake refuses.
     check_frames  check_frames(scene_frames, num_vertices), called once the input is read
               and before the prediction: where a caller's own size limit raises (BakeError)
+    seal      the clip's phoneme timing, for the lip seal (gdpnet.lipseal): a phoneme or
+              alignment file, an utterance, or (start, end) holds; None: no seal
+    transcript  the clip's words instead of ``seal``: aligned to the audio with pocketsphinx
+    mouth_loop, faces  where the seal finds the template's mouth: its loop indices, or the
+              template's faces (default: the demo head's loop, for a model of its topology)
     """
     if mode not in MODES:
         raise BakeError(f"bake mode '{mode}' is not one of {', '.join(MODES)}")
@@ -509,6 +525,7 @@ def plan_bake(model, template, *, audio=None, features=None, subject: Optional[s
     tmpl = check_template(model, template)
     weights = resolve_style(model, style)
     inp = load_features(model, audio=audio, features=features, subject=subject, sentence=sentence)
+    sealing = _seal_inputs(tmpl, seal, transcript, inp.audio, mouth_loop, faces)
     if check_frames is not None:
         check_frames(scene_frame_count(inp.windows.shape[0], model.fps, scene_fps), int(tmpl.shape[0]))
     _poll(cancel)
@@ -522,9 +539,53 @@ def plan_bake(model, template, *, audio=None, features=None, subject: Optional[s
                         f"(exact too, about {model.config.num_coeffs + 1} keys)")
     if int(start_frame) + frames - 1 > BLENDER_FRAME_LIMIT:
         raise BakeError(f"the bake would end after Blender's last frame {BLENDER_FRAME_LIMIT}")
-    return BakePlan(
+    plan = BakePlan(
         mode=mode, start_frame=int(start_frame), scene_fps=float(scene_fps), model_fps=float(model.fps),
         model_frames=int(coeffs.shape[0]), coefficients=resample(coeffs, model.fps, scene_fps, frames),
         template=tmpl, basis=model.basis, bias=model.bias, style=weights, model_path=model_path,
         source=inp.source, audio=inp.audio, feature_type=inp.feature_type or "",
         identity_names=list(model.identity_names))
+    if sealing is None:
+        return plan
+    from . import lipseal
+
+    return lipseal.apply(plan, *sealing)
+
+
+def _seal_inputs(template: np.ndarray, seal, transcript, audio, mouth_loop, faces):
+    """(mouth loop, SealTiming) of a bake with a lip seal, None without; BakeError for
+    timing the seal cannot use or a template whose mouth it cannot find."""
+    from . import _native as nat
+    from . import lipseal
+
+    if seal is None and transcript is None:
+        return None
+    if seal is not None and transcript is not None:
+        raise BakeError("give the lip seal's phoneme timing or a transcript, not both")
+    if isinstance(seal, str) and not seal.strip():
+        raise BakeError("lip seal: no phoneme timing file given")
+    try:
+        if transcript is not None:
+            if audio is None:
+                raise BakeError("a transcript is aligned to the audio: give an audio file, not features")
+            timing = lipseal.align_transcript(audio, transcript)
+        else:
+            timing = lipseal.timing(seal)
+    except lipseal.SealError as exc:
+        raise BakeError(f"lip seal: {exc}") from None
+    n = int(template.shape[0])
+    if mouth_loop is None and faces is not None:
+        try:
+            mouth_loop = nat.find_mouth_loop(template, np.asarray(faces, np.int32))
+        except ValueError as exc:
+            raise BakeError(f"lip seal: {exc}") from None
+    if mouth_loop is None:
+        demo = nat.demo_head()
+        if len(demo["vertices"]) != n:
+            raise BakeError(f"lip seal: the mesh's mouth is found from its faces (the model has {n} vertices, "
+                            f"not the demo head's {len(demo['vertices'])})")
+        mouth_loop = demo["mouth_loop"]
+    loop = [int(i) for i in mouth_loop]
+    if len(loop) < 6 or min(loop) < 0 or max(loop) >= n:
+        raise BakeError(f"lip seal: a mouth loop of {len(loop)} vertex indices within 0..{n - 1} is needed")
+    return loop, timing

@@ -158,6 +158,12 @@ def _predict_arguments(pr) -> None:
                     help="identity name or index, 'mean' (equal weights), or a mix 'name=w,name=w' "
                          "(default: mean)")
     pr.add_argument("--fps", type=float, help="output frame rate (default: the model's)")
+    seal = pr.add_mutually_exclusive_group()
+    seal.add_argument("--seal", metavar="JSON",
+                      help="lip seal: the clip's phoneme timing (a phoneme file of 'speak --phonemes' or an "
+                           "alignment file of 'align-real'); the lips shut over every /m b p/")
+    seal.add_argument("--transcript", metavar="TEXT",
+                      help="lip seal from the clip's words, aligned to its audio with pocketsphinx")
 
 
 #: predict writes its (F, N, 3) output in chunks of about this many bytes (gdpnet.npystream)
@@ -176,7 +182,7 @@ def _run_predict(args) -> int:
 
     model = bake.load_model(args.model)  # None: the ready model
     try:
-        template, _ = read_mesh(args.template)
+        template, faces = read_mesh(args.template)
     except ValueError as exc:
         raise bake.BakeError(str(exc)) from exc
     fps = float(model.fps) if args.fps is None else args.fps
@@ -197,13 +203,15 @@ def _run_predict(args) -> int:
 
     plan = bake.plan_bake(model, template, audio=args.audio, features=args.features,
                           subject=args.subject, sentence=args.sentence, style=args.style,
-                          scene_fps=fps, mode="basis", progress=progress, check_frames=room)
+                          scene_fps=fps, mode="basis", progress=progress, check_frames=room,
+                          seal=args.seal, transcript=args.transcript, faces=faces)
     console.end_line()
     shape = (plan.num_frames, plan.num_vertices, 3)
     rows = max(1, PREDICT_CHUNK_BYTES // (shape[1] * 12))
     npystream.write_npy(out, shape, np.float32,
                         (plan.frame_vertices(j, min(j + rows, shape[0])) for j in range(0, shape[0], rows)))
-    print(f"{out}: {shape[0]} frames of {shape[1]} vertices at {fps:g} fps")
+    sealed = f"; lip seal over {plan.seal['bilabials']} bilabials" if plan.seal else ""
+    print(f"{out}: {shape[0]} frames of {shape[1]} vertices at {fps:g} fps{sealed}")
     return 0
 
 

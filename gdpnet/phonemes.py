@@ -18,10 +18,12 @@ Timing (docs/spec.md §5, the articulation track of the synthetic corpus):
 - The lips themselves do not anticipate: they are shut while a bilabial's closure
   sounds and part at its release (the native ``Coarticulation::closure_lead_s``). For /m/
   the sound *is* the closure (a nasal murmur): its hold is ``[s_i - CLOSURE_LEAD_S,
-  s_{i+1}]``. A stop's event marks its *release*: espeak-ng puts the silent closure of /p/
-  and /b/ (30-50 ms) at the end of the phoneme before, and the event at the burst, so the
-  hold of /p b/ is ``[s_i - closure_s - CLOSURE_LEAD_S, s_i]`` with ``closure_s`` =
-  ``STOP_CLOSURE_S`` (0.045 s).
+  s_{i+1}]``. A /p/ event marks its *release*: espeak-ng puts the silent closure of /p/
+  (30-50 ms) at the end of the phoneme before, and the event at the burst, so the hold of
+  /p/ is ``[s_i - closure_s - CLOSURE_LEAD_S, s_i]`` with ``closure_s`` = ``STOP_CLOSURE_S``
+  (0.045 s). A /b/ is voiced: espeak-ng's event starts its closure (a quiet murmur of
+  50-130 ms, the burst at the next phoneme), so its hold is that of /m/; only a /b/ shorter
+  than ``SHORT_STOP_S`` (45 ms) is played like /p/, its closure silent before the event.
 
 Each candidate is scored by how far the mouth gets into the shape at the frame shown:
 the class's strength of the segment times the Gaussian blend of its hold at the frame
@@ -68,8 +70,10 @@ CLASSES = {c.name: c for c in (
 #: The classes of a phoneme contact sheet, in column-preference order.
 DEFAULT_CLASSES = ("open", "bilabial", "labiodental", "rounded")
 
-#: Stops whose event marks the release, the closure coming before it.
+#: Stops whose event marks the release, the closure coming before it: /p/ always, /b/ when
+#: shorter than SHORT_STOP_S (``Coarticulation::short_stop_s``).
 STOPS = frozenset({"p", "b"})
+SHORT_STOP_S = 0.045
 
 #: How long before a bilabial's closure sounds the lips are shut (the articulation track's
 #: ``Coarticulation::closure_lead_s``).
@@ -200,7 +204,7 @@ def candidates(phonemes, fps: float, classes: Sequence[str] = DEFAULT_CLASSES,
                 continue
             sa = s + (e - s) * j / len(segs)
             sb = s + (e - s) * (j + 1) / len(segs)
-            if cls == "bilabial" and seg in STOPS and len(segs) == 1:
+            if cls == "bilabial" and (seg == "p" or (seg == "b" and sb - sa < SHORT_STOP_S)):
                 a, b = sa - closure_s - CLOSURE_LEAD_S, sa
             elif cls == "bilabial":
                 a, b = sa - CLOSURE_LEAD_S, sb

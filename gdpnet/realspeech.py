@@ -287,10 +287,12 @@ class ClipTrack:
                 "tokens": {"bilabial": int(c.size), "open": int(o.size)}}
 
 
-def predict_gaps(model, template: np.ndarray, rig, audio: str) -> np.ndarray:
+def predict_gaps(model, template: np.ndarray, rig, audio: str, seal=None, loop=None) -> np.ndarray:
     """(F,) lip gap (metres) of every frame the model predicts for an audio file, at the
-    model's frame rate (gdpnet.bake.plan_bake with the mean style, as a bake)."""
-    plan = bake.plan_bake(model, template, audio=audio, scene_fps=float(model.fps), mode="basis")
+    model's frame rate (gdpnet.bake.plan_bake with the mean style, as a bake); ``seal``:
+    the clip's phoneme timing for the lip seal (gdpnet.lipseal), with the mouth ``loop``."""
+    plan = bake.plan_bake(model, template, audio=audio, scene_fps=float(model.fps), mode="basis",
+                          seal=seal, mouth_loop=loop)
     gaps = np.empty(plan.num_frames)
     step = 256
     for j0 in range(0, plan.num_frames, step):
@@ -308,7 +310,8 @@ def _track(cid: str, role: str, fps: float, duration: float, gap_m: np.ndarray, 
     return ClipTrack(cid, role, fps, duration, gap_mm, 1e3 * rest_m, tokens, scores, mask, phones, silences)
 
 
-def _espeak_track(model, template, rig, rest_m: float, clip: realclips.Clip, lead_s: float) -> ClipTrack:
+def _espeak_track(model, template, rig, rest_m: float, clip: realclips.Clip, lead_s: float,
+                  loop=None) -> ClipTrack:
     with tempfile.TemporaryDirectory(prefix="gdpnet-eval-real-") as tmp:
         wav, timing = os.path.join(tmp, "espeak.wav"), os.path.join(tmp, "espeak.json")
         try:
@@ -316,7 +319,7 @@ def _espeak_track(model, template, rig, rest_m: float, clip: realclips.Clip, lea
         except synth.SpeechUnavailable as exc:
             raise synth.SpeechUnavailable(f"{exc}; run eval-real with --no-espeak") from None
         utt = phonemes.read_phonemes(timing)
-        gap = predict_gaps(model, template, rig, wav)
+        gap = predict_gaps(model, template, rig, wav, seal=utt if loop is not None else None, loop=loop)
     fps = float(model.fps)
     tokens = espeak_tokens(utt["phonemes"], utt["seconds"])
     events = [(p["phoneme"], p["start"], p["stressed"]) for p in utt["phonemes"]]
@@ -330,16 +333,18 @@ def _espeak_track(model, template, rig, rest_m: float, clip: realclips.Clip, lea
 
 
 def evaluate_clip(model, template: np.ndarray, rig, clip: realclips.Clip, align: alignment.Alignment,
-                  espeak: bool = True, lead_s: float = LEAD_S) -> ClipTrack:
+                  espeak: bool = True, lead_s: float = LEAD_S, seal_loop=None) -> ClipTrack:
     """Predicts one clip (and its espeak-ng rendering) and scores it; ``lead_s`` moves every
-    token's span that much earlier (0: the spans as aligned)."""
+    token's span that much earlier (0: the spans as aligned); ``seal_loop``: the template's
+    mouth loop, to bake with the lip seal from the alignment (and from espeak-ng's timing)."""
     rest_m = rig.lip_gap(template)
-    gap = predict_gaps(model, template, rig, clip.path)
+    gap = predict_gaps(model, template, rig, clip.path, seal=align if seal_loop is not None else None,
+                       loop=seal_loop)
     tokens = arpabet_tokens(align.phones)
     track = _track(clip.id, clip.role, float(model.fps), align.duration_s, gap, rest_m, tokens,
                    list(align.silences), list(align.phones), lead_s)
     if espeak:
-        track.espeak = _espeak_track(model, template, rig, rest_m, clip, lead_s)
+        track.espeak = _espeak_track(model, template, rig, rest_m, clip, lead_s, loop=seal_loop)
     return track
 
 
@@ -386,9 +391,10 @@ def pooled(tracks: Sequence[ClipTrack]) -> dict:
 
 def evaluate(model, template: np.ndarray, loop: Sequence[int], clips: Sequence[realclips.Clip],
              alignments_dir: Optional[str] = None, espeak: bool = True,
-             lead_s: float = LEAD_S) -> Tuple[List[ClipTrack], dict]:
+             lead_s: float = LEAD_S, seal: bool = False) -> Tuple[List[ClipTrack], dict]:
     """Scores every clip; returns the tracks and the report (per clip, pooled over all of
-    them, and pooled per role when the clips have several)."""
+    them, and pooled per role when the clips have several). ``seal``: bake with the lip seal
+    from each clip's alignment (its espeak-ng rendering from espeak-ng's timing)."""
     if not (isinstance(lead_s, (int, float)) and math.isfinite(lead_s) and abs(lead_s) <= 0.5):
         raise ValueError(f"--lead {lead_s!r}: expected a number of seconds within +-0.5")
     rig = nat.MouthRig(np.asarray(template, np.float32), list(loop))
@@ -397,10 +403,12 @@ def evaluate(model, template: np.ndarray, loop: Sequence[int], clips: Sequence[r
         console.progress(f"eval-real: {clip.id} ({k + 1}/{len(clips)})")
         realclips.check_wav(clip.path)
         align = alignment.read_alignment(clip.alignment_path(alignments_dir))
-        tracks.append(evaluate_clip(model, template, rig, clip, align, espeak=espeak, lead_s=lead_s))
+        tracks.append(evaluate_clip(model, template, rig, clip, align, espeak=espeak, lead_s=lead_s,
+                                    seal_loop=list(loop) if seal else None))
     console.end_line()
     report = {"rest_gap_mm": 1e3 * rig.lip_gap(np.asarray(template, np.float32)),
-              "fps": float(model.fps), "lead_s": float(lead_s), "clips": [clip_row(t) for t in tracks],
+              "fps": float(model.fps), "lead_s": float(lead_s), "lip_seal": bool(seal),
+              "clips": [clip_row(t) for t in tracks],
               "pooled": pooled(tracks)}
     roles = list(dict.fromkeys(t.role for t in tracks))
     if len(roles) > 1:
@@ -507,6 +515,9 @@ def add_arguments(p) -> None:
     p.add_argument("--lead", type=float, default=LEAD_S, metavar="SECONDS",
                    help=f"score every token over its span moved this much earlier (default {LEAD_S}: the "
                         "synthetic corpus's anticipation; 0: as aligned; docs/real-speech.md)")
+    p.add_argument("--seal", action="store_true",
+                   help="bake with the lip seal (gdpnet.lipseal) from each clip's alignment, and each espeak-ng "
+                        "rendering with espeak-ng's own timing: what a bake with the clip's transcript gives")
     p.add_argument("--no-espeak", action="store_true",
                    help="skip the espeak-ng rendering of each transcript (no espeak figures, no ratio)")
 
@@ -541,7 +552,7 @@ def run(args) -> int:
     model = bake.load_model(model_path)
     template, loop, template_name = _template(args.template)
     tracks, report = evaluate(model, template, loop, clips, args.alignments, espeak=not args.no_espeak,
-                              lead_s=args.lead)
+                              lead_s=args.lead, seal=args.seal)
     report = {"model": os.fspath(model_path), "template": template_name, "clips_chosen": args.clips, **report}
     if args.plots:
         os.makedirs(args.plots, exist_ok=True)

@@ -419,8 +419,8 @@ def _key_effects(ch: Character, names, deltas, lm, rot, width) -> tuple[np.ndarr
 def plan_retarget(model, character: Character, *, target: str = "keys", keys=None, audio=None,
                   features=None, subject=None, sentence=None, style=None, scene_fps: float = 24.0,
                   start_frame: int = 1, strength: float = 1.0, smoothing: float = 1.0,
-                  symmetric: bool = True, model_head_mesh=None, threads: int = 0,
-                  progress: Optional[Callable[[int, int], None]] = None,
+                  symmetric: bool = True, model_head_mesh=None, threads: int = 0, seal=None,
+                  transcript: Optional[str] = None, progress: Optional[Callable[[int, int], None]] = None,
                   cancel: Optional[Callable[[], bool]] = None) -> RetargetPlan:
     """Predicts on the model's head and fits the character's keys: a RetargetPlan.
 
@@ -429,6 +429,8 @@ def plan_retarget(model, character: Character, *, target: str = "keys", keys=Non
     strength   scales the model's measures (1: as predicted), 0 .. 3
     smoothing  weight of the temporal smoothness term, relative to the default (0: none), 0 .. 10
     symmetric  left and right keys of a pair share one weight
+    seal, transcript  the lip seal's phoneme timing or the clip's words (plan_bake), applied
+               to the prediction on the model's head before the fit
     Raises BakeError for refused inputs (no mouth, no keys, keys that move nothing, ...)."""
     if target not in ("keys", "rig"):
         raise B.BakeError(f"retarget target '{target}' is not keys or rig (topology bakes go through plan_bake)")
@@ -467,7 +469,8 @@ def plan_retarget(model, character: Character, *, target: str = "keys", keys=Non
     head, head_lips = model_head(model, model_head_mesh)
     bp = B.plan_bake(model, head, audio=audio, features=features, subject=subject, sentence=sentence,
                      style=style, scene_fps=scene_fps, start_frame=start_frame, mode="basis",
-                     threads=threads, progress=progress, cancel=cancel)
+                     threads=threads, progress=progress, cancel=cancel, seal=seal, transcript=transcript,
+                     mouth_loop=head_lips)
     targets = model_measures(bp, head_lips) * np.float32(strength)
 
     groups = symmetric_pairs(kept) if symmetric else [(i,) for i in range(len(kept))]

@@ -11,6 +11,9 @@ The characters (gdpnet.characters, made in code):
 * "ARKit head": a head with its own 52 ARKit-style shape keys, in Blender's z-up frame,
   baked by retargeting onto those keys (docs/retarget.md), placed beside the first.
 
+Both bakes use the lip seal (gdpnet.lipseal) from the sentence's phoneme timing: the lips
+shut over every /m b p/ (``--no-seal``: as the model predicts them).
+
 Both are coloured by the demo head's face regions; the sheet has one row per character and
 one column per phoneme frame picked from the sentence's phoneme timing (gdpnet.phonemes:
 open vowels, /m b p/, /f v/, rounded vowels), each labelled with its phoneme and time.
@@ -73,6 +76,8 @@ def main():
     p.add_argument("--samples", type=int, default=16, help="Cycles samples")
     p.add_argument("--per-class", type=int, default=2, help="frames per phoneme class on the sheet")
     p.add_argument("--fps", type=int, default=30)
+    p.add_argument("--no-seal", action="store_true",
+                   help="the lips as the model predicts them (default: the lip seal from --phonemes)")
     a = p.parse_args(args_after_dashes())
     g = gdpnet()
     from gdpnet import characters, phonemes
@@ -93,9 +98,12 @@ def main():
     recs = []
     for i, obj in enumerate(objs):
         rec = baking.bake(obj, model, audio=a.audio, scene=scene, start_frame=1, add_sound=(i == 0),
-                          fit_range=True, target="topology" if i == 0 else "keys", keys="arkit")
+                          fit_range=True, target="topology" if i == 0 else "keys", keys="arkit",
+                          seal=None if a.no_seal else a.phonemes)
         recs.append(rec)
         what = rec["mode"] if rec["mode"] != "retarget" else f"{len(rec['driven'])} of its own keys"
+        if rec.get("lip_seal"):
+            what += f", lip seal over {rec['lip_seal']['bilabials']} bilabials"
         print(f"demo: '{obj.name}': {rec['frames']} frames baked ({what})", flush=True)
     bpy.ops.wm.save_as_mainfile(filepath=os.path.abspath(a.out), check_existing=False)
     t1 = time.perf_counter()

@@ -333,3 +333,34 @@ def test_the_lips_close_over_a_stops_silence_with_every_engine(engine):
         after.append(track[min(len(track) - 1, int((times.max() + 0.03) * fps)), 4])
     assert len(shut) >= 2, (engine, utt["phonemes"])
     assert np.median(shut) > 0.8 and np.median(after) < 0.3, (engine, shut, after)
+
+
+@pytest.mark.parametrize("voice", ESPEAK_VOICES)
+def test_espeak_voiced_b_is_its_own_closure(voice):
+    """espeak-ng's /b/ event starts its voiced closure (a quiet murmur, the burst at the
+    next phoneme), unlike its /p/ event, the burst after a silent closure: the quietest
+    30 ms around each long /b/ lies inside the phoneme, and the close channel is shut
+    there and over the middle of the phoneme."""
+    from gdpnet import _native as nat
+
+    if not voices.available("espeak-ng"):
+        pytest.skip("espeak-ng is not installed (bash scripts/setup.sh installs it)")
+    utt = say("Bob bought a big blue bag for the baby.", "espeak-ng", voice)
+    x, sr = np.asarray(utt["samples"], np.float64), utt["sample_rate"]
+    track = nat.articulation_track(utt["phonemes"], len(x) / sr, 1000.0, stops_at_release=True)
+    hop = int(0.005 * sr)
+    db = np.array([10 * np.log10(np.mean(x[i:i + hop] ** 2) + 1e-12) for i in range(0, len(x) - hop, hop)])
+    checked = 0
+    for ipa, a, b in voices.event_spans(utt):
+        if ipa != "b" or b - a < phonemes.SHORT_STOP_S:
+            continue
+        k = int(a / 0.005)
+        starts = range(max(0, k - 16), min(len(db) - 6, k + 11))
+        j = min(starts, key=lambda s: db[s:s + 6].mean())  # the quietest 30 ms within -80..+55 ms
+        assert a - 0.005 <= j * 0.005 and (j + 6) * 0.005 <= b + 0.01, (voice, a, b, j * 0.005)
+        mid = np.arange(int((a + 0.2 * (b - a)) * 1000), int((a + 0.8 * (b - a)) * 1000))
+        quiet = np.arange(j * 5, (j + 6) * 5)
+        assert np.median(track[np.minimum(quiet, len(track) - 1), 4]) > 0.8, (voice, a, b)
+        assert track[np.minimum(mid, len(track) - 1), 4].min() > 0.8, (voice, a, b)
+        checked += 1
+    assert checked >= 3, (voice, utt["phonemes"])

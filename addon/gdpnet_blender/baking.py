@@ -134,7 +134,7 @@ class BakeInputs:
 def read_inputs(obj, *, model=None, audio=None, features=None, subject=None, sentence=None,
                 style=MEAN_STYLE, mode="basis", start_frame=None, scene=None, threads=0,
                 target="auto", keys=None, strength=1.0, smoothing=1.0, symmetric=True,
-                model_head=None) -> BakeInputs:
+                model_head=None, seal=None, transcript=None) -> BakeInputs:
     """The first half of prepare, on the main thread: checks the object and the mode, reads
     the rest shape and the scene's rate (and start frame, the default ``start_frame``), and
     for a retargeting bake the character (its faces, shape keys and lips group).
@@ -144,6 +144,8 @@ def read_inputs(obj, *, model=None, audio=None, features=None, subject=None, sen
     "rig" (build the mouth rig's keys on the mesh and drive them) or "auto" (keys when the
     mesh has shape keys of a preset, ARKit or visemes; else topology when the vertex count
     is the model's; else keys when the mesh has shape keys; else rig).
+    ``seal`` (a phoneme or alignment file) or ``transcript`` (the clip's words, aligned with
+    pocketsphinx) turn on the lip seal (gdpnet.lipseal): the lips shut over every /m b p/.
     Raises BakeError naming the problem."""
     scene = scene or bpy.context.scene
     check_object(obj)
@@ -153,9 +155,11 @@ def read_inputs(obj, *, model=None, audio=None, features=None, subject=None, sen
     request = dict(model=model, audio=audio, features=features, subject=subject, sentence=sentence,
                    style=MEAN_STYLE if style is None else style, scene_fps=scene_fps(scene),
                    start_frame=scene.frame_start if start_frame is None else start_frame,
-                   threads=threads)
+                   threads=threads, seal=seal, transcript=transcript)
     if target == "topology":
         request["mode"] = mode
+        if request["seal"] is not None or request["transcript"] is not None:
+            request["faces"] = triangles(obj.data)  # where the seal finds the mouth
     else:
         character = character or read_character(obj)
         request.update(target=target, keys=keys, strength=strength, smoothing=smoothing,
@@ -221,6 +225,14 @@ def _group_weights(obj, name, n):
     return w
 
 
+def triangles(me) -> np.ndarray:
+    """(T, 3) int32 vertex indices of a mesh's loop triangles."""
+    me.calc_loop_triangles()
+    tris = np.empty(len(me.loop_triangles) * 3, np.int32)
+    me.loop_triangles.foreach_get("vertices", tris)
+    return tris.reshape(-1, 3)
+
+
 def read_character(obj):
     """A gdpnet.retarget.Character of ``obj``: rest shape, triangles, the effect of each of
     its own unmuted shape keys at 1 (relative to its relative key, times its vertex group),
@@ -228,9 +240,7 @@ def read_character(obj):
     R = retargeting()
     me = obj.data
     n = len(me.vertices)
-    me.calc_loop_triangles()
-    tris = np.empty(len(me.loop_triangles) * 3, np.int32)
-    me.loop_triangles.foreach_get("vertices", tris)
+    tris = triangles(me)
     keys = {}
     key = me.shape_keys
     if key is not None:
@@ -242,7 +252,7 @@ def read_character(obj):
             w = _group_weights(obj, kb.vertex_group, n)
             keys[name] = d * w[:, None] if w is not None else d
     lips = _group_weights(obj, R.LIPS_GROUP, n)
-    return R.Character(name=obj.name, rest=rest_shape(obj), faces=tris.reshape(-1, 3), keys=keys,
+    return R.Character(name=obj.name, rest=rest_shape(obj), faces=tris, keys=keys,
                        lips_group=None if lips is None else np.flatnonzero(lips > 0).astype(np.int32),
                        axes=np.array(obj.matrix_world, np.float64)[:3, :3])
 
@@ -354,7 +364,8 @@ class Writer:
 
 class BasisWriter(Writer):
     """An offset key (template + bias) at 1 over the whole bake, and one key per basis
-    column k (template + basis[:, k] * s_k) whose F-curve holds c_jk / s_k at every frame."""
+    column k (template + basis[:, k] * s_k) whose F-curve holds c_jk / s_k at every frame
+    (keys c00, c01, ..., then "seal" when the lip seal is on)."""
     mode = "basis"
     label = "Basis keys"
     description = ("one shape key per basis column plus an offset key, driven by F-curves: "
@@ -366,7 +377,7 @@ class BasisWriter(Writer):
     def keys(self):
         p = self.plan
         yield [(f"{self.prefix}offset", p.offset_key())] + \
-            [(f"{self.prefix}c{k:02d}", co) for k, co in enumerate(p.column_keys())]
+            [(f"{self.prefix}{name}", co) for name, co in zip(p.column_names(), p.column_keys())]
 
     def fcurves(self):
         p = self.plan
@@ -743,6 +754,9 @@ def bake(obj, model=None, *, scene=None, add_sound=True, fit_range=False, pack_a
                  "per-frame" (default: basis)
     start_frame  scene frame of the audio's start (default: the scene's start frame)
     threads      prediction threads (0: all cores)
+    seal         the clip's phoneme timing (a phoneme file of 'gdpnet speak --phonemes' or an
+                 alignment file of 'gdpnet align-real'), or transcript: its words, aligned with
+                 pocketsphinx: the lip seal shuts the lips over every /m b p/ (gdpnet.lipseal)
     add_sound    place the audio as sound strip "gdpnet:audio" at start_frame
     fit_range    set the scene's frame range to the bake
     pack_audio   pack the audio into the .blend

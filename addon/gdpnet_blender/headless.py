@@ -104,6 +104,13 @@ def build_parser():
                    help="retargeting: fit left and right keys separately (default: a pair shares a weight)")
     p.add_argument("--model-head", metavar="MESH",
                    help="retargeting with a model of another head than the demo head: its template mesh")
+    p.add_argument("--seal", metavar="JSON|auto",
+                   help="lip seal: the clip's phoneme timing (a phoneme file of 'gdpnet speak --phonemes' or "
+                        "an alignment file of 'gdpnet align-real'); the lips shut over every /m b p/. 'auto': "
+                        "each audio file's <name>.phonemes.json or <name>.alignment.json beside it, where "
+                        "there is one")
+    p.add_argument("--transcript", metavar="TEXT",
+                   help="lip seal from the clip's words, aligned to its audio with pocketsphinx (one clip)")
     p.add_argument("--mode", choices=list(baking.WRITERS), default="basis",
                    help="bake mode of the topology target (default: basis)")
     p.add_argument("--style", default=baking.MEAN_STYLE,
@@ -262,6 +269,24 @@ def _preview(obj, scene, rec, path, args):
         scene.camera = old_camera
 
 
+#: The names of a clip's phoneme timing beside its audio file, for ``--seal auto``.
+SEAL_SIDECARS = (".phonemes.json", ".alignment.json")
+
+
+def _seal_for(args, path: str, kind: str, warn):
+    """The lip seal's timing file for one clip: --seal's file, or for ``--seal auto`` the
+    clip's sidecar (None, with a warning, where it has none)."""
+    if args.seal != "auto":
+        return args.seal
+    stem = os.path.splitext(path)[0]
+    for ext in SEAL_SIDECARS:
+        if kind == "audio" and os.path.isfile(stem + ext):
+            return stem + ext
+    warn(f"{os.path.basename(path)}: no {' or '.join('<name>' + e for e in SEAL_SIDECARS)} beside it; "
+         "baked without the lip seal")
+    return None
+
+
 def _free_unused_sounds(keep):
     """Removes the sound datablocks a batch's earlier clips left behind: those not in
     ``keep`` (the scene's own before the batch) that nothing uses any more (the next clip's
@@ -329,6 +354,11 @@ def run(args, log, warn):
     clips = _clips(args)
     batch = len(clips) > 1 or bool(args.batch_dir) or bool(args.list)
     out = os.path.abspath(args.out)
+    if batch and (args.transcript or (args.seal and args.seal != "auto")):
+        raise B.BakeError("--transcript and --seal FILE describe one clip; in a batch use --seal auto "
+                          "(each clip's <name>.phonemes.json or <name>.alignment.json)")
+    if args.seal and args.transcript:
+        raise B.BakeError("give --seal or --transcript, not both")
     if not batch and not out.lower().endswith(".blend"):
         raise B.BakeError(f"--out {args.out}: one clip is saved as a .blend file (give a name ending in .blend)")
     if batch:
@@ -373,8 +403,8 @@ def run(args, log, warn):
                               sentence=args.sentence, style=args.style, mode=args.mode,
                               target=args.retarget, keys=args.keys, strength=args.strength,
                               smoothing=args.smoothing, symmetric=not args.asymmetric,
-                              model_head=args.model_head,
-                              start_frame=args.start_frame, scene=scene, add_sound=not args.no_sound,
+                              model_head=args.model_head, seal=_seal_for(args, path, kind, warn),
+                              transcript=args.transcript, start_frame=args.start_frame, scene=scene, add_sound=not args.no_sound,
                               fit_range=not args.keep_range, pack_audio=args.pack_audio,
                               threads=args.threads, progress=progress)
             blend = os.path.join(out, stem + ".blend") if batch else out
@@ -400,6 +430,8 @@ def run(args, log, warn):
             png = os.path.join(args.preview, stem + ".png") if batch else args.preview
             _preview(obj, scene, rec, png, args)
         what = rec["mode"] if rec["mode"] != "retarget" else f"{rec['target']}: {len(rec['driven'] or rec['keys'])} keys"
+        if rec.get("lip_seal"):
+            what += f", lip seal over {rec['lip_seal']['bilabials']} bilabials"
         log(f"{blend}: {rec['frames']} frames ({what}, {rec['scene_fps']:g} fps) from frame "
             f"{rec['start_frame']} on '{obj.name}' in {time.perf_counter() - t0:.2f} s"
             + (f"; preview {png}" if png else ""))

@@ -149,6 +149,16 @@ class GDPNET_PG_settings(bpy.types.PropertyGroup):
                              description="temporal smoothing of the key weights, relative to the default")
     symmetric: BoolProperty(name="Symmetric", default=True,
                             description="left and right keys of a pair (_L/_R, Left/Right) share one weight")
+    seal: EnumProperty(name="Lip Seal", default="OFF", items=(
+        ("OFF", "Off", "the lips as the model predicts them"),
+        ("FILE", "Timing File", "shut the lips over every /m b p/ of a phoneme or alignment file"),
+        ("TRANSCRIPT", "Transcript", "shut the lips over every /m b p/ of the clip's words, aligned to "
+                                     "the audio with pocketsphinx (needs pocketsphinx in Blender's Python)")),
+        description="close the lips at the clip's bilabials, where their timing is known")
+    seal_path: StringProperty(name="Timing", subtype="FILE_PATH",
+                              description="phoneme file (gdpnet speak --phonemes) or alignment file "
+                                          "(gdpnet align-real) of the clip")
+    transcript: StringProperty(name="Words", description="the clip's words, as spoken")
     start_frame: IntProperty(name="Start Frame", default=1, description="frame where the audio starts")
     add_sound: BoolProperty(name="Add Sound Strip", default=True,
                             description="place the audio in the sequencer at the start frame")
@@ -177,7 +187,9 @@ def bake_options(settings) -> dict:
                 subject=settings.subject or None, sentence=settings.sentence or None, style=style,
                 mode=MODES[settings.mode], target=settings.target.lower(), keys=keys,
                 strength=settings.strength, smoothing=settings.smoothing, symmetric=settings.symmetric,
-                start_frame=settings.start_frame)
+                start_frame=settings.start_frame,
+                seal=_abspath(settings.seal_path) if settings.seal == "FILE" else None,
+                transcript=settings.transcript if settings.seal == "TRANSCRIPT" else None)
 
 
 def _report_record(op, rec):
@@ -390,6 +402,11 @@ class GDPNET_PT_panel(bpy.types.Panel):
             col.prop(s, "strength", slider=True)
             col.prop(s, "smoothing")
             col.prop(s, "symmetric")
+        layout.prop(s, "seal")
+        if s.seal == "FILE":
+            layout.prop(s, "seal_path")
+        elif s.seal == "TRANSCRIPT":
+            layout.prop(s, "transcript")
         layout.prop(s, "start_frame")
         row = layout.row()
         row.prop(s, "add_sound")

@@ -137,9 +137,9 @@ void bind_synth(py::module_& m) {
   m.def("articulation_track", &articulation_track, py::arg("phonemes"), py::arg("duration_s"), py::arg("fps"),
         py::arg("gains") = py::none(), py::arg("timing_offset_s") = 0.0, py::arg("stops_at_release") = true,
         "Coarticulated articulation (F, 6): jaw, round, protrude, spread, close, tuck. "
-        "stops_at_release: whether a /p b/ event marks the stop's release (espeak-ng's phoneme "
-        "events) rather than the start of its closure (festival's and flite's phones; "
-        "gdpnet.voices.stops_at_release(engine)).");
+        "stops_at_release: whether a /p/ event (and a /b/ shorter than 45 ms) marks the stop's "
+        "release (espeak-ng's phoneme events) rather than the start of its closure (festival's "
+        "and flite's phones; gdpnet.voices.stops_at_release(engine)).");
   bind_mouth_rig(m);
 }
 

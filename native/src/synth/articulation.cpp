@@ -120,7 +120,8 @@ MatR<float> track(const std::vector<speech::PhonemeEvent>& ph, double duration_s
       // The closure as it sounds (Coarticulation::closure_lead_s): [a, b] without the
       // anticipation (the style's offset kept), then the leads of the lips' own motion.
       double c0 = a + co.anticipation_s, c1 = b + co.anticipation_s;
-      if (co.stops_at_release && (segs[s] == "p" || segs[s] == "b")) {
+      const bool released = segs[s] == "p" || (segs[s] == "b" && b - a < co.short_stop_s);
+      if (co.stops_at_release && released) {
         c1 = c0;
         c0 -= co.stop_closure_s;
       }

@@ -44,11 +44,15 @@ struct Coarticulation {
   /// ... and ends this much before the release (the burst of /p b/, the vowel after /m/):
   /// with none the lips are half parted at the burst and fully 20 ms after it.
   double release_lead_s = 0.0;
-  /// Whether a /p b/ event marks the stop's release (espeak-ng: its silent closure lies at
+  /// Whether a /p/ event marks the stop's release (espeak-ng: its silent closure lies at
   /// the end of the phoneme before) rather than the start of its closure (festival, flite).
+  /// espeak-ng does the same with a /b/ shorter than short_stop_s; a longer /b/ is its
+  /// voiced closure itself (the event at the closure's start, the burst at the next phoneme).
   bool stops_at_release = true;
   /// With stops_at_release: the length of the silent closure before the event.
   double stop_closure_s = 0.045;
+  /// With stops_at_release: a /b/ event marks its release when the phoneme lasts less.
+  double short_stop_s = 0.045;
 };
 
 /// A speaker's speaking style: gains on each channel (clamped to [0, 1] after scaling)
@@ -65,8 +69,8 @@ struct Style {
 /// first phoneme and after the last the mouth is at rest (all zero).
 /// The close channel instead holds each bilabial's closure as it sounds: from
 /// c0 - closure_lead to c1 - release_lead, where [c0, c1] is [start_i, start_{i+1}] (for
-/// /p b/ with stops_at_release: [start_i - stop_closure, start_i]); the style's timing
-/// offset shifts it too.
+/// /p/, and /b/ shorter than short_stop_s, with stops_at_release: [start_i - stop_closure,
+/// start_i]); the style's timing offset shifts it too.
 MatR<float> track(const std::vector<speech::PhonemeEvent>& phonemes, double duration_s, double fps,
                   const Style& style = {}, const Coarticulation& co = {});
 
