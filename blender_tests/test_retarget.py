@@ -191,13 +191,16 @@ def check_character(ch, expect_target, target="auto", seal=False):
         rel, mrel = (gaps[f - 1] - lo) / span, (model_gap[f - 1] - mlo) / mspan
         # the closures the model makes survive: the character's gap there, in its range, is
         # within 15% of the range where the model's is, and no wider than the model's + 10%
-        # (the smoothness term rounds a closure of one or two frames by a few per cent)
+        # (the smoothness term rounds a closure of one or two frames by a few per cent); with
+        # the seal every bilabial is within 15% (a character's own keys may not shut as
+        # tightly as the model's head: the closed head's stop at 2-10%)
         h.check(rel <= 0.15 or (mrel > 0.15 and not seal),
                 f"{name}: the model closes at the bilabial frame {f} ({mrel:.0%} of its range) but the "
                 f"character opens to {rel:.0%}" if mrel <= 0.15 else
                 f"{name}: the lip seal leaves the bilabial frame {f} open ({rel:.0%} of the range)")
-        h.check(rel <= mrel + 0.10, f"{name}: at the bilabial frame {f} the character's gap is "
-                                    f"{rel:.0%} of its range, the model's {mrel:.0%}")
+        h.check(rel <= mrel + 0.10 or (seal and rel <= 0.15),
+                f"{name}: at the bilabial frame {f} the character's gap is {rel:.0%} of its range, the "
+                f"model's {mrel:.0%}")
     opens = frames_of(OPEN)
     h.check(opens and np.mean([(gaps[f - 1] - lo) / span for f in opens]) >= 0.4,
             f"{name}: the open vowels do not open the mouth")

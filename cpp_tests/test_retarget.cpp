@@ -338,6 +338,7 @@ MatR<double> gradient(const Problem& p, const MatR<double>& W, const SolveConfig
   if (!cfg.measure_weights.empty()) omega = CMapV<double>(cfg.measure_weights.data(), p.A.rows());
   const MatR<double> R = W * p.A.transpose() - p.B.cast<double>();
   MatR<double> G = 2 * (R * omega.asDiagonal()) * p.A + 2 * cfg.ridge * W;
+  if (!cfg.frame_weights.empty()) G = CMapV<double>(cfg.frame_weights.data(), T).asDiagonal() * G;
   for (int64_t t = 0; t < T; ++t) {
     if (t > 0) G.row(t) += 2 * cfg.smoothness * (W.row(t) - W.row(t - 1));
     if (t + 1 < T) G.row(t) += 2 * cfg.smoothness * (W.row(t) - W.row(t + 1));
@@ -521,6 +522,28 @@ TEST(RetargetSolver, MeasureWeights) {
   EXPECT_LT(kkt_violation(p, h.weights.cast<double>(), heavy), 1e-4);
 }
 
+TEST(RetargetSolver, FrameWeights) {
+  const Problem p = random_problem(120, 6, 10, 14);
+  SolveConfig cfg = tight(0.2, 1e-4);
+  cfg.tolerance = 1e-9;
+  const SolveResult u = solve_weights(p.A, p.B, cfg);
+  cfg.frame_weights.assign(120, 1.0);
+  for (int t = 40; t < 44; ++t) cfg.frame_weights[size_t(t)] = 30.0;
+  const SolveResult r = solve_weights(p.A, p.B, cfg);
+  ASSERT_TRUE(r.converged);
+  // the optimum of the weighted objective (KKT), and the heavy frames fitted more closely
+  const double scale = gradient(p, MatR<double>::Zero(120, p.A.cols()), cfg).cwiseAbs().maxCoeff();
+  EXPECT_LT(kkt_violation(p, r.weights.cast<double>(), cfg), 1e-5 * scale);
+  EXPECT_NEAR(r.objective, objective(p.A, p.B, r.weights, cfg), 1e-12 * (1 + r.objective));
+  auto err = [&](const SolveResult& x) {
+    return (x.weights.cast<double>() * p.A.transpose() - p.B.cast<double>()).middleRows(40, 4).squaredNorm();
+  };
+  EXPECT_LT(err(r), 0.5 * err(u));
+  // all ones is the unweighted problem
+  cfg.frame_weights.assign(120, 1.0);
+  EXPECT_LT((solve_weights(p.A, p.B, cfg).weights - u.weights).cwiseAbs().maxCoeff(), 1e-6f);
+}
+
 TEST(RetargetSolver, ProgressAndCancel) {
   const Problem p = random_problem(300, 6, 12, 9);
   SolveConfig cfg = tight(0.05, 1e-4);
@@ -562,6 +585,9 @@ TEST(RetargetSolver, RefusesBadInput) {
   refuses([](SolveConfig& c) { c.measure_weights = {0, 0, 0, 0}; });
   refuses([](SolveConfig& c) { c.measure_weights = {1, -1, 1, 1}; });
   refuses([](SolveConfig& c) { c.max_sweeps = 0; });
+  refuses([](SolveConfig& c) { c.frame_weights = {1, 1}; });  // not one per frame
+  refuses([](SolveConfig& c) { c.frame_weights.assign(10, 1.0); c.frame_weights[4] = 0; });
+  refuses([](SolveConfig& c) { c.frame_weights.assign(10, std::numeric_limits<double>::infinity()); });
   refuses([](SolveConfig& c) { c.tolerance = 0; });
   MatR<double> many = MatR<double>::Ones(65, 3);
   EXPECT_THROW(solve_weights(many, MatR<float>::Zero(4, 65), ok), InvalidArgument);

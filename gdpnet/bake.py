@@ -409,6 +409,7 @@ class BakePlan:
     identity_names: list = field(default_factory=list)
     extra_columns: list = field(default_factory=list)  # names of basis columns after the model's
     seal: Optional[dict] = None  # the lip seal's record (gdpnet.lipseal.apply), or None
+    seal_weights: Optional[np.ndarray] = field(default=None, repr=False)  # (J,) its weight per frame
     _scales: Optional[np.ndarray] = field(default=None, repr=False, compare=False)
 
     @property

@@ -166,10 +166,11 @@ def align_transcript(audio: str, transcript: str) -> SealTiming:
     return SealTiming(_check_holds(holds_from_alignment(al), "alignment"), f"transcript ({al.aligner})")
 
 
-def seal_weights(holds: Sequence, times: np.ndarray, ramp_s: float = RAMP_S) -> np.ndarray:
+def seal_weights(holds: Sequence, times: np.ndarray, ramp_s: Optional[float] = None) -> np.ndarray:
     """(J,) seal weight at ``times`` (seconds): 1 inside a hold, a raised cosine down to 0
     over ``ramp_s`` on either side, the largest over the holds. Holds less than ``ramp_s``
     apart are one (the lips do not part between two bilabials that close so soon)."""
+    ramp_s = RAMP_S if ramp_s is None else float(ramp_s)
     t = np.asarray(times, np.float64)
     w = np.zeros(t.shape, np.float64)
     merged = []
@@ -224,4 +225,5 @@ def apply(plan, mouth_loop: Sequence[int], seal: SealTiming):
                 largest_mm=round(float(amount.max(initial=0.0)) * 1e3, 3))
     return replace(plan, coefficients=np.ascontiguousarray(np.hstack([plan.coefficients, amount[:, None]])),
                    basis=np.ascontiguousarray(np.hstack([basis, u.reshape(3 * n, 1)])),
-                   extra_columns=list(plan.extra_columns) + [COLUMN], seal=info, _scales=None)
+                   extra_columns=list(plan.extra_columns) + [COLUMN], seal=info,
+                   seal_weights=weight.astype(np.float32), _scales=None)

@@ -80,6 +80,10 @@ DEFAULT_MEASURE_WEIGHTS = {"lip_gap": 4.0, "mouth_width": 1.5, "protrusion": 1.0
                            "upper_lip_raise": 1.0, "lower_lip_drop": 1.0, "corner_height": 0.5,
                            "corner_asymmetry": 1.0, "mouth_shift": 1.0}
 
+#: How much more a frame under the lip seal counts in the fit than the others (times its seal
+#: weight, plus 1): the smoothness term would otherwise round a closure of one or two frames.
+SEAL_FRAME_WEIGHT = 10.0
+
 #: A key "moves nothing" when no vertex moves more than this share of the mouth width, and
 #: "does not move the mouth" when its largest measure is below MOUTH_EPS.
 MOVE_EPS = 1e-5
@@ -476,9 +480,10 @@ def plan_retarget(model, character: Character, *, target: str = "keys", keys=Non
     groups = symmetric_pairs(kept) if symmetric else [(i,) for i in range(len(kept))]
     tied = np.stack([effects[:, list(g)].sum(1) for g in groups], 1)
     omega = [DEFAULT_MEASURE_WEIGHTS.get(n, 1.0) for n in nat.MEASURE_NAMES]
+    rho = None if bp.seal_weights is None else 1.0 + (SEAL_FRAME_WEIGHT - 1.0) * bp.seal_weights
     result = nat.solve_weights(tied.astype(np.float64), np.ascontiguousarray(targets, np.float32),
                                smoothness=0.05 * smoothing * (scene_fps / 24.0) ** 2,
-                               ridge=1e-4, measure_weights=omega, cancel=cancel)
+                               ridge=1e-4, measure_weights=omega, cancel=cancel, frame_weights=rho)
     w_tied = np.asarray(result["weights"], np.float32)
     weights = np.zeros((len(w_tied), len(kept)), np.float32)
     for gi, g in enumerate(groups):

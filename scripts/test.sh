@@ -11,6 +11,8 @@
 #                               extension, zip and isolation tests install
 #   5. scripts/fuzz.sh --smoke  the libFuzzer targets (clang, ASan, UBSan; build-fuzz/), a
 #                               few seconds each; fails on any crash, leak or timeout
+#   6. scripts/real_speech_env.sh  pocketsphinx 5.1.1 in .venv-align (the aligner, which the
+#                               lip seal's transcript test runs)
 # Extra arguments go to ctest (e.g. -L bpy-5.0, -R python).
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -19,4 +21,5 @@ bash scripts/bpy_envs.sh
 bash scripts/build.sh
 bash scripts/build_portable.sh
 bash scripts/fuzz.sh --smoke
+bash scripts/real_speech_env.sh
 ctest --test-dir "${BUILD_DIR:-build}" --output-on-failure -j "${JOBS:-$(nproc)}" "$@"

@@ -200,3 +200,20 @@ def test_a_transcript_is_aligned_and_seals_the_same_bilabials(clip):
     assert len(aligned) == len(espeak) == 8
     for (a, b), (c, d) in zip(aligned, espeak):
         assert min(b, d) - max(a, c) > 0, (a, b, c, d)
+
+
+def test_the_predict_command_seals(clip, tmp_path):
+    wav, path, _ = clip
+    demo = nat.demo_head()
+    mesh = str(tmp_path / "head.ply")
+    nat.write_mesh(mesh, demo["vertices"], demo["faces"])
+    out = str(tmp_path / "v.npy")
+    env = dict(os.environ, PYTHONPATH=ROOT)
+    r = subprocess.run([sys.executable, "-m", "gdpnet", "predict", "--audio", wav, "--template", mesh, "--out", out,
+                        "--fps", "30", "--seal", path], capture_output=True, text=True, env=env)
+    assert r.returncode == 0 and "lip seal over 8 bilabials" in r.stdout, r.stderr
+    want = bake.plan_bake(None, demo["vertices"], audio=wav, scene_fps=30.0, seal=path).frame_vertices()
+    np.testing.assert_array_equal(np.load(out), want)
+    r = subprocess.run([sys.executable, "-m", "gdpnet", "predict", "--audio", wav, "--template", mesh, "--out", out,
+                        "--seal", path, "--transcript", "words"], capture_output=True, text=True, env=env)
+    assert r.returncode == 2 and "not allowed with argument" in r.stderr

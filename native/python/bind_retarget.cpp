@@ -58,7 +58,7 @@ py::array_t<float> measure_displacements(const retarget::MouthLandmarks& lm, con
 
 py::dict solve_weights(const py::object& effects, const py::object& targets, double smoothness, double ridge,
                        const py::object& measure_weights, int max_sweeps, double tolerance,
-                       const py::object& progress, const py::object& cancel) {
+                       const py::object& progress, const py::object& cancel, const py::object& frame_weights) {
   const CArray<double> e = array_arg<double>(effects, "effects must be a float array (M, K)");
   expect_shape(e, "effects", {-1, -1});
   const CArray<float> t = array_arg<float>(targets, "targets must be a float array (T, M)");
@@ -71,6 +71,10 @@ py::dict solve_weights(const py::object& effects, const py::object& targets, dou
   if (!measure_weights.is_none()) {
     const std::vector<float> w = float_vector(measure_weights, "measure_weights");
     cfg.measure_weights.assign(w.begin(), w.end());
+  }
+  if (!frame_weights.is_none()) {
+    const std::vector<float> w = float_vector(frame_weights, "frame_weights");
+    cfg.frame_weights.assign(w.begin(), w.end());
   }
   const MatR<double> E = matrix_of(e);
   const MatR<float> B = matrix_of(t);
@@ -155,10 +159,12 @@ void bind_retarget(py::module_& m) {
   m.def("solve_weights", &solve_weights, py::arg("effects"), py::arg("targets"), py::arg("smoothness") = 0.01,
         py::arg("ridge") = 1e-4, py::arg("measure_weights") = py::none(), py::arg("max_sweeps") = 200,
         py::arg("tolerance") = 1e-4, py::arg("progress") = py::none(), py::arg("cancel") = py::none(),
-        "Per-frame shape-key weights in [0, 1] fitting target measures: minimises sum_t sum_m "
-        "omega_m (A w_t - b_t)_m^2 + smoothness sum_t ||w_t - w_{t-1}||^2 + ridge sum_t ||w_t||^2 with A = "
+        py::arg("frame_weights") = py::none(),
+        "Per-frame shape-key weights in [0, 1] fitting target measures: minimises sum_t rho_t (sum_m "
+        "omega_m (A w_t - b_t)_m^2 + ridge ||w_t||^2) + smoothness sum_t ||w_t - w_{t-1}||^2 with A = "
         "effects (M, K: measure m of key k at weight 1) and b = targets (T, M). measure_weights: omega (M,), "
-        "default all 1. Keys with a (near) zero effect column keep weight 0. Stops when no weight changes by "
+        "default all 1; frame_weights: rho (T,), each > 0, default all 1. Keys with a (near) zero effect "
+        "column keep weight 0. Stops when no weight changes by "
         "tolerance in a sweep (converged) or after max_sweeps. progress(sweep, max_sweeps); cancel() -> True "
         "raises gdpnet.Cancelled. Returns {'weights': (T, K) float32, 'sweeps', 'coarse_sweeps', 'objective', "
         "'converged'}.");

@@ -290,6 +290,9 @@ void SolveConfig::validate() const {
   require(measure_weights.empty() ||
               std::any_of(measure_weights.begin(), measure_weights.end(), [](double w) { return w > 0; }),
           "SolveConfig.measure_weights are all 0: at least one measure must count");
+  for (size_t t = 0; t < frame_weights.size(); ++t)
+    require(std::isfinite(frame_weights[t]) && frame_weights[t] > 0 && frame_weights[t] <= 1e6,
+            "SolveConfig.frame_weights[" + std::to_string(t) + "] must be in (0, 1e6]");
   require(max_sweeps >= 1, "SolveConfig.max_sweeps must be at least 1, got " + std::to_string(max_sweeps));
   require(std::isfinite(tolerance) && tolerance > 0,
           "SolveConfig.tolerance must be > 0, got " + std::to_string(tolerance));
@@ -305,11 +308,15 @@ double objective(const MatR<double>& effects, const MatR<float>& targets, const 
           "objective: weights must be T x K for effects M x K and targets T x M");
   require(cfg.measure_weights.empty() || int64_t(cfg.measure_weights.size()) == effects.rows(),
           "objective: measure_weights must have one value per measure");
+  require(cfg.frame_weights.empty() || int64_t(cfg.frame_weights.size()) == weights.rows(),
+          "objective: frame_weights must have one value per frame");
   const MatR<double> W = weights.cast<double>();
   const MatR<double> R = W * effects.transpose() - targets.cast<double>();
   VecX<double> omega = VecX<double>::Ones(effects.rows());
   if (!cfg.measure_weights.empty()) omega = CMapV<double>(cfg.measure_weights.data(), effects.rows());
-  double f = (R.array().square().matrix() * omega).sum() + cfg.ridge * W.squaredNorm();
+  VecX<double> rho = VecX<double>::Ones(W.rows());
+  if (!cfg.frame_weights.empty()) rho = CMapV<double>(cfg.frame_weights.data(), W.rows());
+  double f = rho.dot(R.array().square().matrix() * omega + cfg.ridge * W.rowwise().squaredNorm());
   if (W.rows() > 1) f += cfg.smoothness * (W.bottomRows(W.rows() - 1) - W.topRows(W.rows() - 1)).squaredNorm();
   return f;
 }
@@ -325,6 +332,9 @@ SolveResult solve_weights(const MatR<double>& effects, const MatR<float>& target
   require(cfg.measure_weights.empty() || int64_t(cfg.measure_weights.size()) == M,
           "SolveConfig.measure_weights has " + std::to_string(cfg.measure_weights.size()) +
               " values, expected one per measure (" + std::to_string(M) + ")");
+  require(cfg.frame_weights.empty() || int64_t(cfg.frame_weights.size()) == T,
+          "SolveConfig.frame_weights has " + std::to_string(cfg.frame_weights.size()) +
+              " values, expected one per frame (" + std::to_string(T) + ")");
   require(effects.allFinite(), "solve_weights: effects contain non-finite values");
   for (int64_t t = 0; t < T; ++t)
     require(targets.row(t).allFinite(), "solve_weights: the targets of frame " + std::to_string(t) + " are not finite");
@@ -346,7 +356,10 @@ SolveResult solve_weights(const MatR<double>& effects, const MatR<float>& target
   grids[0].b.resize(T, P.A.M);
   for (int r = 0; r < P.A.M; ++r)
     grids[0].b.col(r) = P.sqrt_omega[size_t(r)] * targets.col(P.rows[size_t(r)]).cast<double>();
-  grids[0].rho.assign(size_t(T), 1.0);
+  if (cfg.frame_weights.empty())
+    grids[0].rho.assign(size_t(T), 1.0);
+  else
+    grids[0].rho = cfg.frame_weights;
   grids[0].lambda = cfg.smoothness;
   while (cfg.multilevel && cfg.smoothness > 0 && grids.back().T >= 2 * kCoarsestFrames)
     grids.push_back(coarsen(grids.back()));

@@ -4,8 +4,10 @@
 // Given the effect of every key on the measures, A (M x K: measure m of key k at weight
 // 1), and per-frame targets b_t (T x M), the weights w_t (K per frame) minimise
 //
-//   sum_t sum_m omega_m (A w_t - b_t)_m^2 + lambda sum_{t>0} ||w_t - w_{t-1}||^2 + mu sum_t ||w_t||^2
+//   sum_t rho_t [sum_m omega_m (A w_t - b_t)_m^2 + mu ||w_t||^2] + lambda sum_{t>0} ||w_t - w_{t-1}||^2
 //
+// (rho_t: per-frame weights, all 1 unless given: a frame of weight 10 is followed ten times
+// as closely against the smoothness term, e.g. a lip seal's closure)
 // subject to 0 <= w_tk <= 1: a strictly convex box-constrained QP (mu > 0), so the
 // optimum is unique. Keys whose effect column is (near) zero are left out: their weights
 // stay 0.
@@ -50,6 +52,8 @@ struct SolveConfig {
   /// omega_m, one per measure (>= 0, not all 0); empty: all 1. A measure of weight 0 is
   /// ignored.
   std::vector<double> measure_weights;
+  /// rho_t, one per frame (> 0, finite); empty: all 1.
+  std::vector<double> frame_weights;
   /// Most symmetric sweeps (forward + backward) over all frames (>= 1); coarse grids
   /// get as many each.
   int max_sweeps = 200;
