@@ -39,6 +39,10 @@ def _cases():
         ("unknown mode", head, dict(audio=FX.speech, mode="sideways"),
          "bake mode 'sideways' is not one of basis, per-frame"),
         ("not a mesh", bpy.data.objects["camera"], dict(audio=FX.speech), "not a mesh"),
+        ("missing timing file", head, dict(audio=FX.speech, seal=os.path.join(TMP, "gone.phonemes.json")),
+         "lip seal: phoneme timing file"),
+        ("not a timing file", head, dict(audio=FX.speech, seal=FX.path("head.ply")), "head.ply"),
+        ("empty transcript", head, dict(audio=FX.speech, transcript="  "), "lip seal: the transcript is empty"),
     ]
 
 
@@ -76,6 +80,8 @@ def test_operator_refuses_with_messages():
             s.model_path = kw.get("model", FX.model)
             s.source = "FEATURES" if "features" in kw else "AUDIO"
             s.audio_path, s.features_path = kw.get("audio", ""), kw.get("features", "")
+            s.seal = "FILE" if "seal" in kw else "TRANSCRIPT" if "transcript" in kw else "OFF"
+            s.seal_path, s.transcript = kw.get("seal", ""), kw.get("transcript", "")
             if "style" in kw or "mode" in kw:
                 continue  # the panel offers only the model's styles and the known modes
             # an operator that reports an error raises RuntimeError when called from Python
@@ -88,6 +94,38 @@ def test_operator_refuses_with_messages():
         h.raises(h.core.BakeError, h.gdpnet_blender.bake, head, FX.model, audio=FX.speech, match="Edit Mode")
         bpy.ops.object.mode_set(mode="OBJECT")
         h.assert_same(before, h.snapshot(), "after the refused bake in Edit Mode")
+    finally:
+        h.gdpnet_blender.unregister()
+
+
+def test_the_panel_bakes_with_the_lip_seal():
+    """Lip Seal > Timing File: the bake adds the key gdpnet:seal and records the seal; an
+    empty timing path is refused by name; Clear removes the seal key with the rest."""
+    import json
+
+    h.gdpnet_blender.register()
+    try:
+        head, _ = _scene()
+        timing = os.path.join(TMP, "speech.phonemes.json")
+        with open(timing, "w") as f:
+            json.dump({"text": "", "seconds": 1.0, "phonemes": [
+                {"phoneme": "a", "start": 0.1, "stressed": False}, {"phoneme": "m", "start": 0.3, "stressed": False},
+                {"phoneme": "a", "start": 0.4, "stressed": False}, {"phoneme": "p", "start": 0.6, "stressed": False},
+                {"phoneme": "a", "start": 0.65, "stressed": False}]}, f)
+        bpy.context.view_layer.objects.active = head
+        s = bpy.context.scene.gdpnet
+        s.model_path, s.source, s.audio_path, s.seal, s.seal_path = FX.model, "AUDIO", FX.speech, "FILE", ""
+        h.raises(RuntimeError, bpy.ops.gdpnet.bake, match="no phoneme timing file given")
+        s.seal_path = timing
+        bpy.ops.gdpnet.bake()
+        rec = h.gdpnet_blender.record(head)
+        h.check(rec["lip_seal"]["bilabials"] == 2 and rec["lip_seal"]["source"] == "phonemes speech.phonemes.json",
+                f"the record's lip seal {rec.get('lip_seal')}")
+        h.check("gdpnet:seal" in head.data.shape_keys.key_blocks, "no gdpnet:seal key")
+        bpy.ops.gdpnet.clear()
+        key = head.data.shape_keys  # None: the bake made the Basis too, and Clear removed it
+        h.check(key is None or not any(k.name.startswith("gdpnet:") for k in key.key_blocks),
+                "Clear left a bake key")
     finally:
         h.gdpnet_blender.unregister()
 

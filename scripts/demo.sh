@@ -29,7 +29,7 @@ MAIN_START=$(date +%s)
 
 step "a new sentence, with its phoneme timing"
 $PY -m gdpnet speak "$TEXT" --out "$OUT/sentence.wav" --phonemes "$OUT/sentence.json" --voice "${DEMO_VOICE:-m3}"
-$PY -m gdpnet info "${DEMO_MODEL:-$($PY -c 'import gdpnet; print(gdpnet.ready_model_path())')}" | head -8
+$PY -m gdpnet info "${DEMO_MODEL:-$($PY -c 'import gdpnet; print(gdpnet.ready_model_path())')}" | sed -n '1,8p'
 
 step "bake onto the demo head and an ARKit-keyed head, with sound; render the contact sheet"
 blender -b --factory-startup --python-exit-code 1 -P "$ROOT/scripts/demo_scene.py" -- \
