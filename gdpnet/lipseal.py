@@ -37,7 +37,7 @@ import numpy as np
 from . import _native as nat
 from . import jsonfile, phonemes
 
-__all__ = ["RAMP_S", "ARPABET_BILABIALS", "SealTiming", "timing", "read_timing", "holds_from_phonemes",
+__all__ = ["RAMP_S", "ARPABET_BILABIALS", "COLUMN", "SealError", "SealTiming", "timing", "read_timing", "holds_from_phonemes",
            "holds_from_alignment", "align_transcript", "seal_weights", "seal_field", "apply"]
 
 #: How long the seal takes to fade in before a hold and out after it (seconds).

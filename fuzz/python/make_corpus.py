@@ -128,6 +128,7 @@ def seeds() -> dict:
         {"b": 0.1, "d": 0.3, "t": "ten", "w": [{"b": 0.1, "d": 0.1, "t": "T"}, {"b": 0.2, "d": 0.1, "t": "EH"},
                                                  {"b": 0.3, "d": 0.1, "t": "N"}]}]}).encode()}
     out["phonemes"] = {"phonemes.json": phon_doc}
+    out["lip_seal"] = {"phonemes.json": phon_doc, "alignment.json": written_alignment}
     out["clips"] = {"clips.json": manifest_small}
     out["corpus"] = {"corpus.json": json.dumps(corpus, indent=1).encode()}
     out["ready"] = {"ready.json": ready_doc}

@@ -29,7 +29,7 @@ ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)
 if ROOT not in sys.path:
     sys.path.insert(0, ROOT)
 
-from gdpnet import alignment, deepspeech, jsonfile, phonemes, pickles, ready, realclips, vocaset  # noqa: E402
+from gdpnet import alignment, deepspeech, jsonfile, lipseal, phonemes, pickles, ready, realclips, vocaset  # noqa: E402
 
 #: Subjects and sizes of the small VOCASET folders the targets build.
 SUBJECT = vocaset.TRAIN_SUBJECTS[0]
@@ -359,6 +359,19 @@ def phonemes_json(data: bytes) -> None:
         refused(exc)
 
 
+def lip_seal_json(data: bytes) -> None:
+    """The lip seal's timing file (a phoneme or an alignment file) and the weights of its holds."""
+    path = write(scratch(), "clip.phonemes.json", data)
+    try:
+        t = lipseal.read_timing(path)
+    except Exception as exc:  # noqa: BLE001
+        refused(exc, "clip.phonemes.json")
+        return
+    w = lipseal.seal_weights(t.holds, np.arange(0.0, 3.0, 1 / 24))
+    if not (np.isfinite(w).all() and w.min(initial=0.0) >= 0 and w.max(initial=0.0) <= 1):
+        raise Finding(f"seal weights outside [0, 1] for holds {t.holds[:4]}")
+
+
 def clips_json(data: bytes) -> None:
     folder = scratch()
     write(folder, realclips.MANIFEST, data)
@@ -527,6 +540,7 @@ TARGETS: Dict[str, Callable[[bytes], None]] = {
     "alignment": alignment_json,
     "pocketsphinx": pocketsphinx_json,
     "phonemes": phonemes_json,
+    "lip_seal": lip_seal_json,
     "clips": clips_json,
     "corpus": corpus_json,
     "ready": ready_json,
