@@ -207,9 +207,13 @@ def seal_field(template: np.ndarray, mouth_loop: Sequence[int]) -> tuple:
 def apply(plan, mouth_loop: Sequence[int], seal: SealTiming):
     """The bake plan ``plan`` (gdpnet.bake.BakePlan, basis layout) with the seal added as
     one more basis column (see the module docstring); ``mouth_loop``: the mouth loop of
-    the plan's template. The plan's own arrays are not changed."""
+    the plan's template. The plan's own arrays are not changed. Timing without a bilabial
+    adds no column (the record says 0 bilabials)."""
     n = plan.num_vertices
     u, closed, rig = seal_field(plan.template, mouth_loop)
+    if not seal.holds:  # nothing to close: no key, but the record says the seal found nothing
+        return replace(plan, seal=dict(seal.summary(), frames=0, closed_gap_mm=round(closed * 1e3, 3),
+                                       largest_mm=0.0))
     t = plan.template.astype(np.float32)
     base = rig.lip_gap(t)
     g_bias = rig.lip_gap(np.ascontiguousarray(t + plan.bias.reshape(n, 3))) - base

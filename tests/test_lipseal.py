@@ -154,6 +154,15 @@ def test_seal_inputs_are_checked(clip, head, tmp_path):
     np.testing.assert_array_equal(a.coefficients, b.coefficients)  # the loop from the faces is the demo's
 
 
+def test_timing_without_bilabials_adds_no_key(clip, head):
+    wav, _, _ = clip
+    v = head[0]
+    plain = bake.plan_bake(None, v, audio=wav, scene_fps=24.0)
+    p = bake.plan_bake(None, v, audio=wav, scene_fps=24.0, seal={"seconds": 1.0, "phonemes": [("a", 0.1), ("t", 0.3)]})
+    assert p.column_names() == plain.column_names() and p.seal["bilabials"] == 0 and p.seal_weights is None
+    np.testing.assert_array_equal(p.frame_vertices(), plain.frame_vertices())
+
+
 def test_retargeting_sees_the_sealed_prediction(clip, head):
     from gdpnet import characters, retarget
 
