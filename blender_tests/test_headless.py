@@ -340,7 +340,9 @@ def test_lip_seal_from_a_timing_file_and_beside_each_clip(tmp):
                            (["--audio", wav, "--seal", timing, "--transcript", "bob", "--out", never], "not both"),
                            (["--audio", wav, FX("short1.wav"), "--seal", timing, "--out", batch],
                             "in a batch use --seal auto"),
-                           (["--audio", wav, "--seal", FX("head.ply"), "--out", never], "head.ply")):
+                           (["--audio", wav, "--seal", FX("head.ply"), "--out", never], "head.ply"),
+                           (["--audio", wav, "--transcript", "Bob may buy a warm loaf of bread.", "--out", never],
+                            "lip seal: aligning the transcript needs PyPI's pocketsphinx")):
         r = bake_cmd("--demo-head", *extra)
         check(r.returncode == 2 and message in r.stderr and "Traceback" not in r.stderr,
               f"{extra}: expected exit 2 with {message!r}", r)

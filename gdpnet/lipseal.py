@@ -151,7 +151,7 @@ def timing(source) -> SealTiming:
 
 def align_transcript(audio: str, transcript: str) -> SealTiming:
     """The holds of ``transcript`` aligned to ``audio`` (any file the core decodes) with
-    pocketsphinx (gdpnet.alignment; AlignerUnavailable says how to install it)."""
+    pocketsphinx (gdpnet.alignment); SealError saying how to install it where it is missing."""
     from . import alignment
 
     if not isinstance(transcript, str) or not transcript.strip():
@@ -159,7 +159,9 @@ def align_transcript(audio: str, transcript: str) -> SealTiming:
     try:
         al = alignment.align_audio(os.fspath(audio), transcript)
     except alignment.AlignerUnavailable:
-        raise
+        raise SealError(f"aligning the transcript needs PyPI's pocketsphinx, which this Python cannot import: "
+                        f"install it ({alignment.PIN}; 'bash scripts/real_speech_env.sh' makes .venv-align with "
+                        "it), or give a phoneme or alignment file instead (--seal FILE)") from None
     except ValueError as exc:
         raise SealError(f"the transcript could not be aligned to {os.path.basename(os.fspath(audio))}: {exc}") \
             from None

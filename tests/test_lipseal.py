@@ -187,7 +187,8 @@ def test_transcript_without_pocketsphinx_says_how_to_get_it(clip, head):
     except ImportError:
         pass
     wav, _, _ = clip
-    with pytest.raises(alignment.AlignerUnavailable, match="real_speech_env.sh"):
+    with pytest.raises(bake.BakeError, match="lip seal: aligning the transcript needs PyPI's pocketsphinx.*"
+                                             "real_speech_env.sh.*--seal FILE"):
         bake.plan_bake(None, head[0], audio=wav, transcript=TEXT)
 
 
@@ -200,11 +201,14 @@ def test_a_transcript_is_aligned_and_seals_the_same_bilabials(clip):
     bilabials (each aligned hold overlaps the phoneme file's), and the predict command
     seals them."""
     wav, path, _ = clip
-    code = ("import json, sys; from gdpnet import lipseal; "
-            "t = lipseal.align_transcript(sys.argv[1], sys.argv[2]); print(json.dumps(t.holds))")
+    code = ("import json, sys; from gdpnet import bake, lipseal, _native; "
+            "t = lipseal.align_transcript(sys.argv[1], sys.argv[2]); "
+            "p = bake.plan_bake(None, _native.demo_head()['vertices'], audio=sys.argv[1], transcript=sys.argv[2]); "
+            "print(json.dumps([t.holds, p.seal]))")
     out = subprocess.run([ALIGN_PY, "-c", code, wav, TEXT], capture_output=True, text=True,
                          env=dict(os.environ, PYTHONPATH=ROOT), check=True).stdout
-    aligned = json.loads(out)
+    aligned, record = json.loads(out)
+    assert record["source"].startswith("transcript (pocketsphinx 5.1.1") and record["bilabials"] == 8
     espeak = lipseal.read_timing(path).holds
     assert len(aligned) == len(espeak) == 8
     for (a, b), (c, d) in zip(aligned, espeak):
