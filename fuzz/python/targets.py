@@ -320,38 +320,38 @@ def cached_split(data: bytes) -> None:
 
 # --- JSON -----------------------------------------------------------------------------------
 
-def read_json(data: bytes) -> None:
-    path = write(scratch(), "doc.json", data)
+#: What read_or_refuse returns for a file its reader refused.
+REFUSED = object()
+
+
+def read_or_refuse(data: bytes, name: str, reader: Callable[[str], object]):
+    """Writes ``data`` as the scratch file ``name`` and reads it with ``reader(path)``: the
+    reader's result, or REFUSED once the refusal is checked (``refused``: it must name ``name``)."""
+    path = write(scratch(), name, data)
     try:
-        jsonfile.read_json(path, "a JSON file")
+        return reader(path)
     except Exception as exc:  # noqa: BLE001
-        refused(exc, "doc.json")
+        refused(exc, name)
+        return REFUSED
+
+
+def read_json(data: bytes) -> None:
+    read_or_refuse(data, "doc.json", lambda path: jsonfile.read_json(path, "a JSON file"))
 
 
 def alignment_json(data: bytes) -> None:
-    path = write(scratch(), "clip.json", data)
-    try:
-        al = alignment.read_alignment(path)
-    except Exception as exc:  # noqa: BLE001
-        refused(exc, "clip.json")
-        return
-    al.to_json()
+    al = read_or_refuse(data, "clip.json", alignment.read_alignment)
+    if al is not REFUSED:
+        al.to_json()
 
 
 def pocketsphinx_json(data: bytes) -> None:
-    path = write(scratch(), "clip.phone.json", data)
-    try:
-        alignment.read_pocketsphinx_phones(path)
-    except Exception as exc:  # noqa: BLE001
-        refused(exc, "clip.phone.json")
+    read_or_refuse(data, "clip.phone.json", alignment.read_pocketsphinx_phones)
 
 
 def phonemes_json(data: bytes) -> None:
-    path = write(scratch(), "line.json", data)
-    try:
-        doc = phonemes.read_phonemes(path)
-    except Exception as exc:  # noqa: BLE001
-        refused(exc, "line.json")
+    doc = read_or_refuse(data, "line.json", phonemes.read_phonemes)
+    if doc is REFUSED:
         return
     try:
         phonemes.pick_frames(doc["phonemes"], 24.0, duration_s=None)
@@ -361,11 +361,8 @@ def phonemes_json(data: bytes) -> None:
 
 def lip_seal_json(data: bytes) -> None:
     """The lip seal's timing file (a phoneme or an alignment file) and the weights of its holds."""
-    path = write(scratch(), "clip.phonemes.json", data)
-    try:
-        t = lipseal.read_timing(path)
-    except Exception as exc:  # noqa: BLE001
-        refused(exc, "clip.phonemes.json")
+    t = read_or_refuse(data, "clip.phonemes.json", lipseal.read_timing)
+    if t is REFUSED:
         return
     w = lipseal.seal_weights(t.holds, np.arange(0.0, 3.0, 1 / 24))
     if not (np.isfinite(w).all() and w.min(initial=0.0) >= 0 and w.max(initial=0.0) <= 1):
@@ -420,11 +417,7 @@ def scratch_sub(name: str) -> str:
 
 def wav_clip(data: bytes) -> None:
     """realclips.check_wav (the real-speech clips' format check)."""
-    path = write(scratch(), "clip.wav", data)
-    try:
-        realclips.check_wav(path)
-    except Exception as exc:  # noqa: BLE001
-        refused(exc, "clip.wav")
+    read_or_refuse(data, "clip.wav", realclips.check_wav)
 
 
 # --- the add-on's batch list ----------------------------------------------------------------
