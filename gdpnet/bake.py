@@ -554,8 +554,8 @@ def plan_bake(model, template, *, audio=None, features=None, subject: Optional[s
 
 
 def _seal_inputs(template: np.ndarray, seal, transcript, audio, mouth_loop, faces):
-    """(mouth loop, SealTiming) of a bake with a lip seal, None without; BakeError for
-    timing the seal cannot use or a template whose mouth it cannot find."""
+    """(gdpnet.lipseal.seal_field of the template, SealTiming) of a bake with a lip seal, None
+    without; BakeError for timing the seal cannot use or a template whose mouth it cannot find."""
     from . import _native as nat
     from . import lipseal
 
@@ -586,7 +586,8 @@ def _seal_inputs(template: np.ndarray, seal, transcript, audio, mouth_loop, face
             raise BakeError(f"lip seal: the mesh's mouth is found from its faces (the model has {n} vertices, "
                             f"not the demo head's {len(demo['vertices'])})")
         mouth_loop = demo["mouth_loop"]
-    loop = [int(i) for i in mouth_loop]
-    if len(loop) < 6 or min(loop) < 0 or max(loop) >= n:
-        raise BakeError(f"lip seal: a mouth loop of {len(loop)} vertex indices within 0..{n - 1} is needed")
-    return loop, timing
+    try:  # the rig checks the loop (6+ indices within the mesh) before the prediction
+        field = lipseal.seal_field(template, mouth_loop)
+    except ValueError as exc:
+        raise BakeError(f"lip seal: {exc}") from None
+    return field, timing

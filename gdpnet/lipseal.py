@@ -35,7 +35,7 @@ from typing import Optional, Sequence
 import numpy as np
 
 from . import _native as nat
-from . import jsonfile, phonemes
+from . import alignment, jsonfile, phonemes
 
 __all__ = ["RAMP_S", "ARPABET_BILABIALS", "COLUMN", "SealError", "SealTiming", "timing", "read_timing", "holds_from_phonemes",
            "holds_from_alignment", "align_transcript", "seal_weights", "seal_field", "apply"]
@@ -93,8 +93,6 @@ def holds_from_alignment(al) -> list:
 def read_timing(path) -> SealTiming:
     """The holds of a phoneme file (``{"phonemes": [...]}``) or an alignment file
     (``{"phones": [...]}``); SealError naming the file for anything else."""
-    from . import alignment
-
     path = os.fspath(path)
     if not os.path.isfile(path):
         raise SealError(f"phoneme timing file {path} does not exist")
@@ -124,8 +122,6 @@ def timing(source) -> SealTiming:
     """A SealTiming from ``source``: a SealTiming, the path of a phoneme or alignment file, an
     utterance (gdpnet.synthesize's dict or a phoneme file's, with 'phonemes'), an Alignment,
     or a sequence of (start, end) holds."""
-    from . import alignment
-
     if isinstance(source, SealTiming):
         return source
     if isinstance(source, (str, os.PathLike)):
@@ -135,10 +131,9 @@ def timing(source) -> SealTiming:
     if isinstance(source, dict):
         if "phonemes" not in source:
             raise SealError("phoneme timing given as a dict needs its 'phonemes' list")
-        seconds = source.get("seconds")
-        if seconds is None and "samples" in source and "sample_rate" in source:
-            seconds = len(source["samples"]) / float(source["sample_rate"])
         try:
+            known = "seconds" in source or ("samples" in source and "sample_rate" in source)
+            seconds = phonemes._utterance_seconds(source) if known else None
             holds = holds_from_phonemes(source["phonemes"], seconds)
         except ValueError as exc:
             raise SealError(f"phoneme timing: {exc}") from None
@@ -152,8 +147,6 @@ def timing(source) -> SealTiming:
 def align_transcript(audio: str, transcript: str) -> SealTiming:
     """The holds of ``transcript`` aligned to ``audio`` (any file the core decodes) with
     pocketsphinx (gdpnet.alignment); SealError saying how to install it where it is missing."""
-    from . import alignment
-
     if not isinstance(transcript, str) or not transcript.strip():
         raise SealError("the transcript is empty")
     try:
@@ -185,7 +178,7 @@ def seal_weights(holds: Sequence, times: np.ndarray, ramp_s: Optional[float] = N
         d = np.maximum(a - t, t - b)  # distance outside the hold (<= 0 inside)
         if ramp_s > 0:
             x = np.clip(d / ramp_s, 0.0, 1.0)
-            w = np.maximum(w, 0.5 * (1.0 + np.cos(np.pi * x)) * (d < ramp_s))
+            w = np.maximum(w, 0.5 * (1.0 + np.cos(np.pi * x)))  # 0 from d = ramp_s on
         else:
             w = np.maximum(w, (d <= 0).astype(np.float64))
     return w.astype(np.float32)
@@ -206,13 +199,13 @@ def seal_field(template: np.ndarray, mouth_loop: Sequence[int]) -> tuple:
     return ((shut - v) / drop).astype(np.float32), closed, rig
 
 
-def apply(plan, mouth_loop: Sequence[int], seal: SealTiming):
+def apply(plan, field: tuple, seal: SealTiming):
     """The bake plan ``plan`` (gdpnet.bake.BakePlan, basis layout) with the seal added as
-    one more basis column (see the module docstring); ``mouth_loop``: the mouth loop of
-    the plan's template. The plan's own arrays are not changed. Timing without a bilabial
-    adds no column (the record says 0 bilabials)."""
+    one more basis column (see the module docstring); ``field``: seal_field of the plan's
+    template. The plan's own arrays are not changed. Timing without a bilabial adds no
+    column (the record says 0 bilabials)."""
     n = plan.num_vertices
-    u, closed, rig = seal_field(plan.template, mouth_loop)
+    u, closed, rig = field
     if not seal.holds:  # nothing to close: no key, but the record says the seal found nothing
         return replace(plan, seal=dict(seal.summary(), frames=0, closed_gap_mm=round(closed * 1e3, 3),
                                        largest_mm=0.0))

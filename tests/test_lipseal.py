@@ -101,6 +101,9 @@ def test_bad_timing_files_are_refused_by_name(tmp_path, content, message):
     with pytest.raises(lipseal.SealError) as e:
         lipseal.read_timing(str(path))
     assert "t.json" in str(e.value) and message in str(e.value)
+
+
+def test_missing_files_and_bad_holds_are_refused(tmp_path):
     with pytest.raises(lipseal.SealError, match="does not exist"):
         lipseal.read_timing(str(tmp_path / "missing.json"))
     with pytest.raises(lipseal.SealError, match="start <= end"):

@@ -279,9 +279,9 @@ def _seal_for(args, path: str, kind: str, warn):
     if args.seal != "auto":
         return args.seal
     stem = os.path.splitext(path)[0]
-    for ext in SEAL_SIDECARS:
-        if kind == "audio" and os.path.isfile(stem + ext):
-            return stem + ext
+    found = [stem + ext for ext in SEAL_SIDECARS if kind == "audio" and os.path.isfile(stem + ext)]
+    if found:
+        return found[0]
     warn(f"{os.path.basename(path)}: no {' or '.join('<name>' + e for e in SEAL_SIDECARS)} beside it; "
          "baked without the lip seal")
     return None
@@ -357,8 +357,6 @@ def run(args, log, warn):
     if batch and (args.transcript or (args.seal and args.seal != "auto")):
         raise B.BakeError("--transcript and --seal FILE describe one clip; in a batch use --seal auto "
                           "(each clip's <name>.phonemes.json or <name>.alignment.json)")
-    if args.seal and args.transcript:
-        raise B.BakeError("give --seal or --transcript, not both")
     if not batch and not out.lower().endswith(".blend"):
         raise B.BakeError(f"--out {args.out}: one clip is saved as a .blend file (give a name ending in .blend)")
     if batch:
@@ -404,7 +402,8 @@ def run(args, log, warn):
                               target=args.retarget, keys=args.keys, strength=args.strength,
                               smoothing=args.smoothing, symmetric=not args.asymmetric,
                               model_head=args.model_head, seal=_seal_for(args, path, kind, warn),
-                              transcript=args.transcript, start_frame=args.start_frame, scene=scene, add_sound=not args.no_sound,
+                              transcript=args.transcript, start_frame=args.start_frame, scene=scene,
+                              add_sound=not args.no_sound,
                               fit_range=not args.keep_range, pack_audio=args.pack_audio,
                               threads=args.threads, progress=progress)
             blend = os.path.join(out, stem + ".blend") if batch else out
